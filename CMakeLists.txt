@@ -1,0 +1,83 @@
+# SPDX-License-Identifier: Apache-2.0
+# curvflow: curvature-driven level-set smoothing with an embedded curvature raycaster.
+cmake_minimum_required(VERSION 3.18)
+project(curvflow VERSION 0.1.0 LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+option(CURVFLOW_NATIVE "Tune for this CPU (-march=native); off for portable binaries" OFF)
+option(CURVFLOW_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
+
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-declarations)
+if(CURVFLOW_NATIVE)
+  add_compile_options(-march=native)
+endif()
+if(CURVFLOW_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# ---- dependencies (Debian packages; scripts/install-deps installs them) ----
+list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB /usr/lib/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
+find_package(TBB REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Imath REQUIRED)
+find_package(OpenEXR REQUIRED)
+find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark QUIET)
+
+# Git revision baked into --version and manifests.
+execute_process(COMMAND git describe --always --dirty --abbrev=12
+  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE CURVFLOW_GIT_REV
+  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT CURVFLOW_GIT_REV)
+  set(CURVFLOW_GIT_REV "unknown")
+endif()
+configure_file(curvature/util/version.h.in ${CMAKE_BINARY_DIR}/generated/curvflow_version.h @ONLY)
+
+# ---- libraries: dependencies point one way (curvature <- levelset, render <- experiments) ----
+file(GLOB CURVATURE_SOURCES CONFIGURE_DEPENDS curvature/*.cc curvature/util/*.cc)
+add_library(curvflow_curvature STATIC ${CURVATURE_SOURCES})
+target_include_directories(curvflow_curvature PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
+target_link_libraries(curvflow_curvature PUBLIC OpenVDB::openvdb TBB::tbb Eigen3::Eigen Imath::Imath
+  PRIVATE ZLIB::ZLIB)
+
+# A module still without sources compiles one empty file, so the target graph stays whole.
+file(WRITE ${CMAKE_BINARY_DIR}/generated/empty_module.cc "")
+file(GLOB LEVELSET_SOURCES CONFIGURE_DEPENDS levelset/*.cc)
+if(NOT LEVELSET_SOURCES)
+  set(LEVELSET_SOURCES ${CMAKE_BINARY_DIR}/generated/empty_module.cc)
+endif()
+add_library(curvflow_levelset STATIC ${LEVELSET_SOURCES})
+target_link_libraries(curvflow_levelset PUBLIC curvflow_curvature)
+
+file(GLOB RENDER_SOURCES CONFIGURE_DEPENDS render/*.cc)
+if(NOT RENDER_SOURCES)
+  set(RENDER_SOURCES ${CMAKE_BINARY_DIR}/generated/empty_module.cc)
+endif()
+add_library(curvflow_render STATIC ${RENDER_SOURCES})
+target_link_libraries(curvflow_render PUBLIC curvflow_curvature PRIVATE OpenEXR::OpenEXR PNG::PNG)
+
+# ---- experiments: the only code that sees all three ----
+file(GLOB EXPERIMENTS_SOURCES CONFIGURE_DEPENDS experiments/common/*.cc experiments/cli/*.cc)
+add_library(curvflow_experiments STATIC ${EXPERIMENTS_SOURCES})
+target_link_libraries(curvflow_experiments PUBLIC curvflow_levelset curvflow_render
+  nlohmann_json::nlohmann_json CLI11::CLI11)
+add_executable(curvflow experiments/main.cc)
+target_link_libraries(curvflow PRIVATE curvflow_experiments)
+
+# ---- tests ----
+enable_testing()
+add_subdirectory(tests)

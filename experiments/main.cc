@@ -1,0 +1,60 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file experiments/main.cc
+/// @brief `curvflow`: one program, one subcommand per capability. Parses, sets the thread
+/// count, runs the chosen body, and turns any error into one line on stderr + an exit code.
+#include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <vector>
+
+#include "curvature/util/error.h"
+#include "experiments/cli/commands.h"
+
+using namespace curvflow;
+using namespace curvflow::experiments;
+
+int main(int argc, char** argv) {
+    CLI::App app{"curvflow: curvature-driven level-set smoothing with a curvature raycaster\n"
+                 "(Kindlmann, Whitaker, Tasdizen & Moller 2003)",
+                 "curvflow"};
+    app.option_defaults()->always_capture_default();
+    app.require_subcommand(1);
+    GlobalOptions global;
+    app.add_option("--threads", global.threads, "worker threads (0: all cores)")
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+    app.add_flag("--quiet,-q", global.quiet, "no progress lines on stderr");
+    app.set_version_flag("--version", versionString());
+    app.fallthrough();
+
+    std::vector<Command> commands = {
+        addProbeCommand(app, global), addRenderCommand(app, global),
+        addSmoothCommand(app, global), addExperimentCommand(app, global),
+        addBenchCommand(app, global)};
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        return app.exit(e);  // prints help / the parse error; 0 for --help, non-zero otherwise
+    }
+
+    try {
+        openvdb::initialize();
+        tbb::global_control threads(tbb::global_control::max_allowed_parallelism,
+                                    static_cast<std::size_t>(global.effectiveThreads()));
+        for (const Command& c : commands) {
+            if (c.app && c.app->parsed() && c.body) return c.body();
+        }
+        std::cerr << "curvflow: no subcommand chosen (see --help)\n";
+        return kExitUsage;
+    } catch (const ConfigError& e) {
+        std::cerr << "curvflow: error: " << e.what() << "\n";
+        return kExitUsage;
+    } catch (const std::exception& e) {
+        std::cerr << "curvflow: error: " << e.what() << "\n";
+        return kExitFailed;
+    }
+}
