@@ -1,13 +1,13 @@
 // SPDX-License-Identifier: Apache-2.0
-// PLACEHOLDER: replaced by the issue that builds `curvflow bench`.
-#include "curvature/util/error.h"
-#include "experiments/cli/commands.h"
+#include "experiments/cli/group_cmd.h"
 
 namespace curvflow::experiments {
 
-Command addBenchCommand(CLI::App& parent, const GlobalOptions& /*global*/) {
-    CLI::App* app = parent.add_subcommand("bench", "(not built yet)");
-    return {app, [] () -> int { throw ConfigError("curvflow bench is not built yet"); }};
+Command addBenchCommand(CLI::App& parent, const GlobalOptions& global) {
+    CLI::App* app = parent.add_subcommand(
+        "bench", "benchmarks against the named anchors (Teem, ITK, OpenVDB), in one run");
+    return makeGroup(app, {addBenchProbeCommand(*app, global), addBenchRenderCommand(*app, global),
+                           addBenchSmoothCommand(*app, global)});
 }
 
 }  // namespace curvflow::experiments

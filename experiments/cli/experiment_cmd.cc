@@ -1,13 +1,12 @@
 // SPDX-License-Identifier: Apache-2.0
-// PLACEHOLDER: replaced by the issue that builds `curvflow experiment`.
-#include "curvature/util/error.h"
-#include "experiments/cli/commands.h"
+#include "experiments/cli/group_cmd.h"
 
 namespace curvflow::experiments {
 
-Command addExperimentCommand(CLI::App& parent, const GlobalOptions& /*global*/) {
-    CLI::App* app = parent.add_subcommand("experiment", "(not built yet)");
-    return {app, [] () -> int { throw ConfigError("curvflow experiment is not built yet"); }};
+Command addExperimentCommand(CLI::App& parent, const GlobalOptions& global) {
+    CLI::App* app = parent.add_subcommand(
+        "experiment", "the paper's experiments: crease evolution (Fig. 10), uncertainty (Fig. 11)");
+    return makeGroup(app, {addCreaseExperiment(*app, global), addUncertaintyExperiment(*app, global)});
 }
 
 }  // namespace curvflow::experiments

@@ -1,0 +1,13 @@
+// SPDX-License-Identifier: Apache-2.0
+// PLACEHOLDER: replaced by the issue that builds it.
+#include "curvature/util/error.h"
+#include "experiments/cli/commands.h"
+
+namespace curvflow::experiments {
+
+Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& /*global*/) {
+    CLI::App* app = parent.add_subcommand("probe", "(not built yet)");
+    return {app, []() -> int { throw ConfigError("probe is not built yet"); }};
+}
+
+}  // namespace curvflow::experiments
