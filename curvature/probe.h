@@ -15,6 +15,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <variant>
 
 #include "curvature/kernel.h"
@@ -54,23 +55,45 @@ public:
 
     static constexpr int support() { return S; }
     static constexpr int radius() { return S / 2; }
-    const openvdb::FloatGrid& grid() const;
-    /// @brief |g| (world) below this sets kSmallGradient. Default 1e-9 relative units.
-    void setGradientThreshold(double t);
+    const openvdb::FloatGrid& grid() const { return *mGrid; }
+    const FilterSet& filters() const { return mFilters; }
+    /// @brief |g| (world) at or below this sets kSmallGradient. Default 1e-9 (world units).
+    void setGradientThreshold(double t) { mGradientThreshold = t; }
+    double gradientThreshold() const { return mGradientThreshold; }
+    /// @brief d(index)/d(world) of the grid's affine map (the chain-rule Jacobian).
+    const Eigen::Matrix3d& indexFromWorldJacobian() const { return mJ; }
+    /// @brief Index-space position of a world point.
+    Eigen::Vector3d indexFromWorld(const Eigen::Vector3d& xWorld) const {
+        return mJ * xWorld + mIndexOffset;
+    }
+    /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
+    std::uint64_t fetchCount() const { return mFetches; }
+
+    /// Highest polynomial degree a kernel piece may have.
+    static constexpr int kMaxDegree = 15;
 
 private:
-    struct Impl;
-    // Implementation detail owned by curvature/probe.cc; see there.
+    /// One kernel as S weight polynomials, coefficient-major so Horner runs over all S weights
+    /// at once: w[j](t) = sum_i c[i][j] t^i (zero rows pad a kernel narrower than S).
+    struct WeightTable {
+        int degree = 0;
+        double c[kMaxDegree + 1][S] = {};
+    };
+    static void setTable(WeightTable& table, const Kernel1D& k);
+    static void weights(const WeightTable& table, double t, double* w);
+    void fetch(const openvdb::Coord& lo);
+
     const openvdb::FloatGrid* mGrid = nullptr;
     FilterSet mFilters;
     openvdb::FloatGrid::ConstAccessor mAccessor;
-    Eigen::Matrix3d mIndexFromWorldJ;  // d(index)/d(world)
-    Eigen::Matrix4d mIndexFromWorld;
+    WeightTable mTable[3];                      // value, d1, d2
+    Eigen::Matrix3d mJ;                         // d(index)/d(world)
+    Eigen::Vector3d mIndexOffset;               // index = mJ * world + mIndexOffset
     double mGradientThreshold = 1e-9;
-    bool mTrackActive = true;          // report kOutsideBand for inactive footprint voxels
-    openvdb::Coord mCachedCell{std::numeric_limits<int>::max()};
-    float mCube[S * S * S];
+    std::uint64_t mFetches = 0;
+    openvdb::Coord mCachedLo{std::numeric_limits<int>::max()};
     bool mCubeAllActive = true;
+    alignas(32) double mCube[S * S * S];        // [x][y][z], z fastest (the leaf buffer's order)
 };
 
 extern template class ProbeT<2>;
