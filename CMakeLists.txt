@@ -38,14 +38,15 @@ find_package(CLI11 REQUIRED)
 find_package(GTest REQUIRED)
 find_package(benchmark QUIET)
 
-# Git revision baked into --version and manifests.
-execute_process(COMMAND git describe --always --dirty --abbrev=12
-  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE CURVFLOW_GIT_REV
-  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT CURVFLOW_GIT_REV)
-  set(CURVFLOW_GIT_REV "unknown")
-endif()
+# Version and build facts baked into --version and manifests. The git revision is re-read at
+# every build (scripts/git-revision.cmake rewrites its header only when it changed).
 configure_file(curvature/util/version.h.in ${CMAKE_BINARY_DIR}/generated/curvflow_version.h @ONLY)
+add_custom_target(curvflow_git_revision
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR}
+          -DOUT=${CMAKE_BINARY_DIR}/generated/curvflow_git_revision.h
+          -P ${CMAKE_SOURCE_DIR}/scripts/git-revision.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/curvflow_git_revision.h
+  COMMENT "" VERBATIM)
 
 # ---- libraries: dependencies point one way (curvature <- levelset, render <- experiments) ----
 file(GLOB CURVATURE_SOURCES CONFIGURE_DEPENDS curvature/*.cc curvature/util/*.cc)
@@ -75,6 +76,7 @@ file(GLOB EXPERIMENTS_SOURCES CONFIGURE_DEPENDS experiments/common/*.cc experime
 add_library(curvflow_experiments STATIC ${EXPERIMENTS_SOURCES})
 target_link_libraries(curvflow_experiments PUBLIC curvflow_levelset curvflow_render
   nlohmann_json::nlohmann_json CLI11::CLI11)
+add_dependencies(curvflow_experiments curvflow_git_revision)
 add_executable(curvflow experiments/main.cc)
 target_link_libraries(curvflow PRIVATE curvflow_experiments)
 

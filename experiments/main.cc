@@ -38,7 +38,10 @@ int main(int argc, char** argv) {
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-        return app.exit(e);  // prints help / the parse error; 0 for --help, non-zero otherwise
+        // --help and --version are "successes"; every real parse error is one line, exit 1
+        if (e.get_exit_code() == static_cast<int>(CLI::ExitCodes::Success)) return app.exit(e);
+        std::cerr << "curvflow: error: " << e.what() << " [see --help]\n";
+        return kExitUsage;
     }
 
     try {

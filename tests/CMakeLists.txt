@@ -7,6 +7,9 @@ file(GLOB TEST_SUPPORT_SOURCES CONFIGURE_DEPENDS support/*.cc)
 add_library(curvflow_test_support STATIC main.cc ${TEST_SUPPORT_SOURCES})
 target_link_libraries(curvflow_test_support PUBLIC curvflow_curvature GTest::gtest)
 target_include_directories(curvflow_test_support PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_definitions(curvflow_test_support PUBLIC
+  CURVFLOW_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+  CURVFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 function(curvflow_module_tests module)
   file(GLOB sources CONFIGURE_DEPENDS ${module}/test_*.cc)
@@ -16,9 +19,6 @@ function(curvflow_module_tests module)
   set(target curvflow_${module}_tests)
   add_executable(${target} ${sources})
   target_link_libraries(${target} PRIVATE curvflow_test_support ${ARGN})
-  target_compile_definitions(${target} PRIVATE
-    CURVFLOW_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
-    CURVFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 

@@ -13,6 +13,7 @@
 
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
+#include "curvflow_git_revision.h"
 #include "curvflow_version.h"
 
 namespace fs = std::filesystem;
