@@ -128,9 +128,9 @@ protected:
     /// @brief Set up the band (called by makeEvolver once the method is known).
     /// @throw ConfigError when params.halfWidthVoxels is below the requirement.
     void prepareBand();
-    /// @brief One update of phi by `dt`, written into the grid (band topology unchanged).
-    /// Returns false when it produced NaN/Inf.
-    virtual bool advance(double dt) = 0;
+    /// @brief One update of phi by `dt`, written into the grid (band topology unchanged),
+    /// with the RMS and max change on interface voxels (voxels). Returns false on NaN/Inf.
+    virtual bool advance(double dt, double& rmsChangeVoxels, double& maxChangeVoxels) = 0;
 
     openvdb::FloatGrid::Ptr mGrid;
     EvolverParams mParams;

@@ -1,0 +1,40 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file levelset/narrow_band.h
+/// @brief Narrow-band maintenance: keep phi a signed distance on a band of a given half-width,
+/// by OpenVDB's LevelSetTracker (its HJWENO5 upwind Eikonal scheme; we do not re-derive it),
+/// and the checks that the band is wide enough for the stencils in use.
+#pragma once
+
+#include <openvdb/openvdb.h>
+
+namespace curvflow::levelset {
+
+/// @brief Stencil radius (voxels) of LevelSetTracker's HJWENO5 renormalisation: the widest
+/// stencil every evolver uses.
+inline constexpr int kTrackerStencilRadius = 3;
+
+/// @brief Band half-width of a level set in voxels: background / voxel size, rounded.
+int bandHalfWidthVoxels(const openvdb::FloatGrid& phi);
+
+/// @brief Half-width a method needs: interface voxels (|phi| < dx) must see their whole
+/// stencil of radius `reachVoxels` inside the band, and the tracker needs its own radius.
+/// @return max(kTrackerStencilRadius, 1 + reachVoxels)
+int requiredHalfWidthVoxels(int reachVoxels);
+
+/// @throw ConfigError "band half-width W < required R [hint: ...]" when the band is narrower
+/// than `requiredVoxels`.
+void requireBand(const openvdb::FloatGrid& phi, int requiredVoxels);
+
+/// @brief Widen or narrow the band to `halfWidthVoxels` (LevelSetTracker::resize, which
+/// renormalises the new layers). @throw ConfigError when phi is not a float level set
+void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded = true);
+
+/// @brief Renormalise phi to a signed distance and rebuild the band around the moved
+/// interface (LevelSetTracker::track: dilate one layer, `iterations` Eikonal iterations,
+/// trim voxels beyond the half-width).
+void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
+
+/// @brief true when every active value and the background are finite.
+bool allFinite(const openvdb::FloatGrid& phi);
+
+}  // namespace curvflow::levelset
