@@ -69,7 +69,8 @@ if(NOT RENDER_SOURCES)
   set(RENDER_SOURCES ${CMAKE_BINARY_DIR}/generated/empty_module.cc)
 endif()
 add_library(curvflow_render STATIC ${RENDER_SOURCES})
-target_link_libraries(curvflow_render PUBLIC curvflow_curvature PRIVATE OpenEXR::OpenEXR PNG::PNG)
+target_link_libraries(curvflow_render PUBLIC curvflow_curvature PRIVATE OpenEXR::OpenEXR PNG::PNG
+  nlohmann_json::nlohmann_json)
 
 # ---- experiments: the only code that sees all three ----
 file(GLOB EXPERIMENTS_SOURCES CONFIGURE_DEPENDS experiments/common/*.cc experiments/cli/*.cc)

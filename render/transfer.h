@@ -96,6 +96,9 @@ struct Stage {
     double strength = 0.7;   ///< coverage of the white/black at full emphasis
     // LevoyOpacity
     double iso = 0.0, widthVoxels = 1.0, alphaMax = 1.0;
+    /// JSON this stage was made from (presets, colormaps); toJson() writes it instead of the
+    /// table. Empty: the table is written out.
+    std::string origin;
 };
 
 /// @brief Colour and opacity stages (see the file comment).
