@@ -13,6 +13,8 @@
 /// for the chain rule g = J^T g_i (when the map is not a pure scale), H = J^T H_i J.
 #include "curvature/probe.h"
 
+#include <Eigen/LU>
+
 #include <cmath>
 
 #include "curvature/util/error.h"

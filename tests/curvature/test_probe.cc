@@ -1,0 +1,379 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file tests/curvature/test_probe.cc
+/// @brief The probe against analytic oracles: exact polynomial reproduction up to each filter
+/// set's accuracy degree on rotated, sheared and anisotropic grids (footprints straddling leaves
+/// and negative coordinates); convergence orders on SDFs and Marschner–Lobb; flags.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+#include <cmath>
+#include <random>
+
+#include "curvature/fields.h"
+#include "curvature/kernel.h"
+#include "curvature/kernel_properties.h"
+#include "curvature/measure.h"
+#include "curvature/probe.h"
+#include "curvature/util/error.h"
+
+using namespace curvflow;
+using namespace curvflow::curvature;
+
+namespace {
+
+/// Degree below which the set reproduces value / gradient / Hessian exactly (DESIGN.md: a
+/// d-derivative k-EF filter is exact for degree < d + k; the value filter runs along the other
+/// axes of every derivative).
+struct ExactDegrees {
+    int value, gradient, hessian;
+};
+ExactDegrees exactDegrees(const FilterSet& fs) {
+    const int kv = accuracyOrder(fs.value), k1 = accuracyOrder(fs.d1), k2 = accuracyOrder(fs.d2);
+    ExactDegrees e;
+    e.value = kv;
+    e.gradient = std::min(kv, 1 + k1);
+    e.hessian = std::min(e.gradient, 2 + k2);
+    return e;
+}
+
+/// Grid maps to test: identity-like scale, anisotropic (the head CT), rotated + anisotropic,
+/// sheared.
+std::vector<std::pair<std::string, openvdb::math::Transform::Ptr>> testMaps() {
+    std::vector<std::pair<std::string, openvdb::math::Transform::Ptr>> maps;
+    maps.emplace_back("scale", makeTransform(0.1 * Eigen::Matrix3d::Identity(),
+                                             Eigen::Vector3d(0.05, -0.1, 0.2)));
+    maps.emplace_back("anisotropic",
+                      makeTransform(Eigen::Vector3d(0.0957, 0.0957, 0.15).asDiagonal(),
+                                    Eigen::Vector3d(-0.3, 0.1, 0.0)));
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+    maps.emplace_back("rotated", makeTransform(R * Eigen::Vector3d(0.08, 0.1, 0.13).asDiagonal(),
+                                               Eigen::Vector3d(0.2, 0.3, -0.1)));
+    Eigen::Matrix3d shear;
+    shear << 0.1, 0.03, -0.02, 0.0, 0.09, 0.04, 0.01, 0.0, 0.12;
+    maps.emplace_back("sheared", makeTransform(shear, Eigen::Vector3d(0.0, -0.2, 0.1)));
+    return maps;
+}
+
+double relErr(double got, double want, double scale) {
+    return std::abs(got - want) / std::max(1.0, scale);
+}
+
+}  // namespace
+
+TEST(Probe, ReproducesPolynomialsToTheAccuracyDegreeOnAnyAffineGrid) {
+    // index box [-12, 19]^3: footprints cross leaf boundaries and the origin
+    const openvdb::CoordBBox box(openvdb::Coord(-12), openvdb::Coord(19));
+    for (const std::string& setName : namedFilterSets()) {
+        const FilterSet fs = FilterSet::fromSpec(setName);
+        const ExactDegrees ex = exactDegrees(fs);
+        SCOPED_TRACE(setName + " exact below degree value " + std::to_string(ex.value) +
+                     " gradient " + std::to_string(ex.gradient) + " hessian " +
+                     std::to_string(ex.hessian));
+        EXPECT_GE(ex.value, 1) << "every set reproduces constants";
+        for (const auto& [mapName, xform] : testMaps()) {
+            for (int degree = 0; degree <= std::min(ex.value - 1, Polynomial::kMaxDegree); ++degree) {
+                SCOPED_TRACE(mapName + " degree " + std::to_string(degree));
+                const Polynomial poly = Polynomial::random(degree, 17u + degree);
+                const openvdb::FloatGrid::Ptr grid = sampleField(poly, *xform, box);
+                // float storage: compare at a tolerance above float rounding of the samples
+                Probe probe(*grid, fs);
+                probe.visit([&](auto& p) {
+                    std::mt19937 rng(5);
+                    std::uniform_real_distribution<double> u(-7.0, 14.0);
+                    double worstV = 0, worstG = 0, worstH = 0;
+                    for (int i = 0; i < 40; ++i) {
+                        const Eigen::Vector3d xi(u(rng), u(rng), u(rng));
+                        const openvdb::Vec3d w = xform->indexToWorld(openvdb::Vec3d(xi[0], xi[1], xi[2]));
+                        const Eigen::Vector3d xw(w[0], w[1], w[2]);
+                        const FieldSample exact = poly.eval(xw);
+                        const Sample s = p.atWorld(xw, Need::Hessian);
+                        EXPECT_EQ(s.flags & kOutsideBand, 0u);
+                        worstV = std::max(worstV, relErr(s.value, exact.value, std::abs(exact.value)));
+                        if (degree < ex.gradient) {
+                            worstG = std::max(worstG, (s.gradient - exact.gradient).norm() /
+                                                          std::max(1.0, exact.gradient.norm()));
+                        }
+                        if (degree < ex.hessian) {
+                            worstH = std::max(worstH, (s.hessian - exact.hessian).norm() /
+                                                          std::max(1.0, exact.hessian.norm()));
+                        }
+                    }
+                    // samples are floats (relative 6e-8 of the values, which reach ~1e2 here);
+                    // derivatives divide by the spacing once or twice
+                    EXPECT_LT(worstV, 2e-5);
+                    EXPECT_LT(worstG, 2e-4);
+                    EXPECT_LT(worstH, 5e-3);
+                });
+            }
+        }
+    }
+}
+
+TEST(Probe, PolynomialReproductionIsExactInDoublePrecisionArithmetic) {
+    // Integer-valued samples are stored exactly in float: then reproduction must hold to
+    // rounding of the double arithmetic. x^2 - 3xy + 2z on an integer lattice.
+    Polynomial poly;
+    poly.coef(2, 0, 0) = 1.0;
+    poly.coef(1, 1, 0) = -3.0;
+    poly.coef(0, 0, 1) = 2.0;
+    const openvdb::math::Transform::Ptr xform =
+        makeTransform(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
+    const openvdb::FloatGrid::Ptr grid =
+        sampleField(poly, *xform, openvdb::CoordBBox(openvdb::Coord(-10), openvdb::Coord(10)));
+    for (const std::string& setName : namedFilterSets()) {
+        const FilterSet fs = FilterSet::fromSpec(setName);
+        const ExactDegrees ex = exactDegrees(fs);
+        Probe probe(*grid, fs);
+        probe.visit([&](auto& p) {
+            for (const Eigen::Vector3d& x : {Eigen::Vector3d(0.3, -0.7, 1.25),
+                                            Eigen::Vector3d(-3.5, 2.0, 0.01)}) {
+                const FieldSample e = poly.eval(x);
+                const Sample s = p.atWorld(x, Need::Hessian);
+                if (ex.value > 2) {
+                    EXPECT_NEAR(s.value, e.value, 1e-11) << setName;
+                }
+                if (ex.gradient > 2) {
+                    EXPECT_LT((s.gradient - e.gradient).norm(), 1e-11) << setName;
+                }
+                if (ex.hessian > 2) {
+                    EXPECT_LT((s.hessian - e.hessian).norm(), 1e-11) << setName;
+                }
+            }
+        });
+    }
+}
+
+TEST(Probe, IndexAndWorldAgreeAndCachedCellsRefetchNothing) {
+    const SphereSdf sphere(Eigen::Vector3d::Zero(), 0.5);
+    const openvdb::FloatGrid::Ptr grid = sampleFieldOnBox(sphere, 41, Eigen::Vector3d::Constant(-1),
+                                                          Eigen::Vector3d::Constant(1));
+    ProbeT<4> p(*grid, FilterSet::fromSpec("bspline3"));
+    const Eigen::Vector3d xw(0.31, -0.22, 0.17);
+    const Sample a = p.atWorld(xw, Need::Hessian);
+    const Sample b = p.atIndex(p.indexFromWorld(xw), Need::Hessian);
+    EXPECT_EQ(a.value, b.value);
+    EXPECT_EQ(a.gradient, b.gradient);
+    EXPECT_EQ(a.hessian, b.hessian);
+    EXPECT_EQ(p.fetchCount(), 1u);
+    p.atWorld(xw + Eigen::Vector3d(0.001, 0.001, 0.001), Need::Value);  // same cell
+    EXPECT_EQ(p.fetchCount(), 1u);
+    // lower needs give the same value
+    EXPECT_EQ(p.atWorld(xw, Need::Value).value, a.value);
+    EXPECT_EQ(p.atWorld(xw, Need::Gradient).gradient, a.gradient);
+}
+
+namespace {
+
+/// RMS errors of measures over points on (or near) the zero set of an SDF.
+struct Errors {
+    double value = 0, gradient = 0, k1 = 0, k2 = 0, mean = 0, gauss = 0;
+    int n = 0;
+    void finish() {
+        for (double* e : {&value, &gradient, &k1, &k2, &mean, &gauss}) *e = std::sqrt(*e / n);
+    }
+};
+
+template <class ExactK>
+Errors sdfErrors(const Field& field, const std::vector<Eigen::Vector3d>& points, int n,
+                 const FilterSet& fs, ExactK exactK) {
+    SampleOptions opt;
+    opt.bandWidth = 8.0 * 2.0 / (n - 1);  // 8 voxels: wider than any footprint
+    const openvdb::FloatGrid::Ptr grid = sampleFieldOnBox(
+        field, n, Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1), opt);
+    MeasureSet set = MeasureSet::parse("value,gradient,k1,k2,mean,gauss");
+    Errors e;
+    Probe probe(*grid, fs);
+    probe.visit([&](auto& p) {
+        for (const Eigen::Vector3d& x : points) {
+            const Sample s = p.atWorld(x, set.maxNeed());
+            EXPECT_EQ(s.flags, 0u);
+            const MeasureValues m = evaluate(s, set, Inside::Lower);
+            const FieldSample f = field.eval(x);
+            double k1, k2;
+            exactK(x, k1, k2);
+            e.value += std::pow(m[Measure::Value] - f.value, 2);
+            e.gradient += (m.vec(Measure::Gradient) - f.gradient).squaredNorm();
+            e.k1 += std::pow(m[Measure::K1] - k1, 2);
+            e.k2 += std::pow(m[Measure::K2] - k2, 2);
+            e.mean += std::pow(m[Measure::Mean] - 0.5 * (k1 + k2), 2);
+            e.gauss += std::pow(m[Measure::Gauss] - k1 * k2, 2);
+            ++e.n;
+        }
+    });
+    e.finish();
+    return e;
+}
+
+/// Random points within +-0.5 voxel (of the coarsest grid) of the zero set of a field.
+std::vector<Eigen::Vector3d> pointsNearSurface(const Field& f, int count, double halo,
+                                               unsigned seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(-0.9, 0.9), t(-halo, halo);
+    std::vector<Eigen::Vector3d> pts;
+    while (static_cast<int>(pts.size()) < count) {
+        Eigen::Vector3d x(u(rng), u(rng), u(rng));
+        // Newton steps onto the zero set (SDF: one is exact), then offset along the normal
+        for (int it = 0; it < 5; ++it) {
+            const FieldSample s = f.eval(x);
+            if (s.gradient.norm() < 1e-6) break;
+            x -= s.value * s.gradient / s.gradient.squaredNorm();
+        }
+        const FieldSample s = f.eval(x);
+        if (std::abs(s.value) > 1e-9 || x.cwiseAbs().maxCoeff() > 0.8) continue;
+        pts.push_back(x + t(rng) * s.gradient.normalized());
+    }
+    return pts;
+}
+
+}  // namespace
+
+TEST(Probe, CurvatureOfSdfsConvergesAtThePromisedOrder) {
+    const SphereSdf sphere(Eigen::Vector3d(0.03, -0.02, 0.01), 0.55);
+    const CylinderSdf cylinder(Eigen::Vector3d(0.01, 0.02, 0.0), Eigen::Vector3d(1, 1, 2), 0.4);
+    const TorusSdf torus(Eigen::Vector3d(0.01, 0.0, -0.02), Eigen::Vector3d(0.2, 0.3, 1.0), 0.5, 0.25);
+    struct Case {
+        const Field* field;
+        std::function<void(const Eigen::Vector3d&, double&, double&)> k;
+    };
+    const std::vector<Case> cases = {
+        {&sphere, [&](const Eigen::Vector3d& x, double& k1, double& k2) {
+             k1 = k2 = 1.0 / (x - Eigen::Vector3d(0.03, -0.02, 0.01)).norm();
+         }},
+        {&cylinder, [&](const Eigen::Vector3d& x, double& k1, double& k2) {
+             k1 = 1.0 / (cylinder.eval(x).value + 0.4);
+             k2 = 0.0;
+         }},
+        {&torus, [&](const Eigen::Vector3d& x, double& k1, double& k2) { torus.curvatures(x, k1, k2); }},
+    };
+    for (const std::string& setName : namedFilterSets()) {
+        const FilterSet fs = FilterSet::fromSpec(setName);
+        const int order = std::min({accuracyOrder(fs.value), accuracyOrder(fs.d1),
+                                    accuracyOrder(fs.d2)});
+        for (const Case& c : cases) {
+            const std::vector<Eigen::Vector3d> pts = pointsNearSurface(*c.field, 150, 0.02, 3);
+            const Errors e1 = sdfErrors(*c.field, pts, 41, fs, c.k);
+            const Errors e2 = sdfErrors(*c.field, pts, 81, fs, c.k);
+            const double obs = std::log2(e1.mean / e2.mean);
+            const double obsK1 = std::log2(e1.k1 / e2.k1);
+            std::printf("%-14s %-9s order %d  mean RMS %.3g -> %.3g (observed %.2f), k1 %.3g -> "
+                        "%.3g (%.2f), gauss %.3g, value %.2g, gradient %.2g\n",
+                        setName.c_str(), c.field->name().c_str(), order, e1.mean, e2.mean, obs,
+                        e1.k1, e2.k1, obsK1, e2.gauss, e2.value, e2.gradient);
+            SCOPED_TRACE(setName + " on " + c.field->name());
+            // observed order at least the promised one (0.25 of slack for pre-asymptotics)
+            EXPECT_GE(obs, order - 0.25);
+            EXPECT_GE(obsK1, order - 0.25);
+            EXPECT_LT(e2.mean, 0.05 * 1.0 / 0.25);  // well resolved at 81^3
+        }
+    }
+}
+
+TEST(Probe, MarschnerLobbConvergesAtThePromisedOrder) {
+    // 41^3 aliases the fM = 6 ripples (the point of the test volume); from 81^3 on the error
+    // falls at the kernels' order. Points on the 0.5 isosurface where total curvature <= 10.
+    const MarschnerLobb ml;
+    struct Shifted : Field {
+        const MarschnerLobb& f;
+        explicit Shifted(const MarschnerLobb& ml) : f(ml) {}
+        FieldSample eval(const Eigen::Vector3d& x) const override {
+            FieldSample s = f.eval(x);
+            s.value -= 0.5;
+            return s;
+        }
+        std::string name() const override { return "ml-0.5"; }
+    } shifted(ml);
+    std::vector<Eigen::Vector3d> pts;
+    const MeasureSet set = MeasureSet::parse("gradient,mean,total");
+    for (const Eigen::Vector3d& x : pointsNearSurface(shifted, 400, 0.0, 11)) {
+        const FieldSample s = ml.eval(x);
+        Sample exact;
+        exact.gradient = s.gradient;
+        exact.hessian = s.hessian;
+        const MeasureValues m = evaluate(exact, set, Inside::Higher);
+        if (m[Measure::Total] <= 10.0 && std::abs(x[2]) < 0.8) pts.push_back(x);
+        if (pts.size() == 120) break;
+    }
+    ASSERT_GE(pts.size(), 60u);
+    for (const std::string& setName : namedFilterSets()) {
+        const FilterSet fs = FilterSet::fromSpec(setName);
+        const int order = std::min({accuracyOrder(fs.value), accuracyOrder(fs.d1),
+                                    accuracyOrder(fs.d2)});
+        double err[2] = {0, 0}, errG[2] = {0, 0};
+        const int ns[2] = {81, 161};
+        for (int r = 0; r < 2; ++r) {
+            const openvdb::FloatGrid::Ptr grid = sampleFieldOnBox(
+                ml, ns[r], Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1));
+            Probe probe(*grid, fs);
+            probe.visit([&](auto& p) {
+                for (const Eigen::Vector3d& x : pts) {
+                    const MeasureValues m = evaluate(p.atWorld(x, Need::Hessian), set, Inside::Higher);
+                    const FieldSample s = ml.eval(x);
+                    Sample exact;
+                    exact.gradient = s.gradient;
+                    exact.hessian = s.hessian;
+                    const MeasureValues me = evaluate(exact, set, Inside::Higher);
+                    err[r] += std::pow(m[Measure::Mean] - me[Measure::Mean], 2);
+                    errG[r] += (m.vec(Measure::Gradient) - me.vec(Measure::Gradient)).squaredNorm();
+                }
+            });
+            err[r] = std::sqrt(err[r] / pts.size());
+            errG[r] = std::sqrt(errG[r] / pts.size());
+        }
+        const double obs = std::log2(err[0] / err[1]);
+        std::printf("%-14s marschner-lobb order %d  mean RMS %.3g (81^3) -> %.3g (161^3), observed "
+                    "%.2f; gradient %.3g -> %.3g\n",
+                    setName.c_str(), order, err[0], err[1], obs, errG[0], errG[1]);
+        EXPECT_GE(obs, order - 0.35) << setName;
+    }
+}
+
+TEST(Probe, FlagsAtTheBandEdgeAndAtZeroGradient) {
+    const SphereSdf sphere(Eigen::Vector3d::Zero(), 0.5);
+    SampleOptions opt;
+    opt.bandWidth = 3 * 0.05;  // 3 voxels
+    const openvdb::FloatGrid::Ptr band = sampleFieldOnBox(
+        sphere, 41, Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1), opt);
+    EXPECT_TRUE(band->getGridClass() == openvdb::GRID_LEVEL_SET);
+    ProbeT<4> p(*band, FilterSet::fromSpec("bspline3"));
+    // on the surface: whole footprint (radius 2 voxels) inside the band
+    EXPECT_EQ(p.atWorld(Eigen::Vector3d(0.5, 0.0, 0.0), Need::Hessian).flags, 0u);
+    // 2 voxels out: the footprint reaches 4 voxels out, beyond the 3-voxel band
+    const Sample edge = p.atWorld(Eigen::Vector3d(0.6, 0.0, 0.0), Need::Hessian);
+    EXPECT_NE(edge.flags & kOutsideBand, 0u);
+    EXPECT_TRUE(std::isfinite(edge.value) && edge.gradient.allFinite() && edge.hessian.allFinite());
+    // deep inside: background tiles (signed flood fill), flagged, finite
+    const Sample deep = p.atWorld(Eigen::Vector3d(0.0, 0.05, 0.0), Need::Hessian);
+    EXPECT_NE(deep.flags & kOutsideBand, 0u);
+    EXPECT_LT(deep.value, 0.0);
+    // far outside any grid: flagged, finite
+    const Sample far = p.atWorld(Eigen::Vector3d(1e12, 0, 0), Need::Hessian);
+    EXPECT_NE(far.flags & kOutsideBand, 0u);
+
+    // a constant field: |g| = 0 -> kSmallGradient, curvature 0, never NaN
+    Polynomial constant;
+    constant.coef(0, 0, 0) = 2.0;
+    const openvdb::FloatGrid::Ptr flat = sampleFieldOnBox(constant, 16, Eigen::Vector3d::Zero(),
+                                                          Eigen::Vector3d::Ones());
+    ProbeT<4> q(*flat, FilterSet::fromSpec("bspline3"));
+    const Sample s = q.atWorld(Eigen::Vector3d::Constant(0.5), Need::Hessian);
+    EXPECT_NE(s.flags & kSmallGradient, 0u);
+    const MeasureValues m = evaluate(s, MeasureSet::parse("k1,k2,mean,gauss,flowline,normal,kv,dir1"),
+                                     Inside::Lower);
+    EXPECT_NE(m.flags & kSmallGradient, 0u);
+    for (double v : m.v) EXPECT_TRUE(std::isfinite(v));
+    EXPECT_EQ(m[Measure::K1], 0.0);
+    EXPECT_EQ(m.vec(Measure::Normal), Eigen::Vector3d::Zero());
+}
+
+TEST(Probe, RejectsUnusableSetups) {
+    const SphereSdf sphere(Eigen::Vector3d::Zero(), 0.5);
+    const openvdb::FloatGrid::Ptr grid = sampleFieldOnBox(sphere, 9, Eigen::Vector3d::Constant(-1),
+                                                          Eigen::Vector3d::Constant(1));
+    EXPECT_THROW(ProbeT<2>(*grid, FilterSet::fromSpec("bspline3")), ConfigError);
+    openvdb::FloatGrid::Ptr persp = grid->deepCopy();
+    persp->setTransform(openvdb::math::Transform::createFrustumTransform(
+        openvdb::BBoxd(openvdb::Vec3d(0), openvdb::Vec3d(8)), 0.5, 1.0, 1.0));
+    EXPECT_THROW(Probe(*persp, FilterSet::fromSpec("bspline3")), ConfigError);
+}
