@@ -335,6 +335,10 @@ Kernel1D Kernel1D::fromSpec(std::string_view specIn) {
     const std::string spec = trim(std::string(specIn));
     if (spec.substr(0, 5) == "poly:") return parseRawTable(spec);
     auto [base, order] = splitDerivative(spec);
+    for (auto more = splitDerivative(base); more.second > 0; more = splitDerivative(base)) {
+        base = more.first;  // "bspline3:d1:d1" is "bspline3:d2"
+        order += more.second;
+    }
     const auto& aliases = kernelAliases();
     if (auto al = aliases.find(base); al != aliases.end()) {
         auto [aliasBase, aliasOrder] = splitDerivative(al->second);
@@ -448,10 +452,17 @@ FilterSet FilterSet::fromSpec(std::string_view spec) {
     const auto& named = namedSets();
     auto it = named.find(trim(std::string(spec)));
     const std::string triple = it != named.end() ? it->second : std::string(spec);
-    const std::size_t a = triple.find('/');
-    const std::size_t b = a == std::string::npos ? a : triple.find('/', a + 1);
-    if (a == std::string::npos || b == std::string::npos ||
-        triple.find('/', b + 1) != std::string::npos) {
+    // Kernel specs are separated by '/', but fractions ("bc:1/3,1/3") hold '/' too: a
+    // separator is a '/' followed by the start of a kernel name (a letter).
+    auto nextSep = [&](std::size_t from) {
+        for (std::size_t i = from; i + 1 < triple.size(); ++i) {
+            if (triple[i] == '/' && std::isalpha(static_cast<unsigned char>(triple[i + 1]))) return i;
+        }
+        return std::string::npos;
+    };
+    const std::size_t a = nextSep(0);
+    const std::size_t b = a == std::string::npos ? a : nextSep(a + 1);
+    if (a == std::string::npos || b == std::string::npos || nextSep(b + 1) != std::string::npos) {
         std::string known;
         for (const auto& kv : named) known += (known.empty() ? "" : ", ") + kv.first;
         throw ConfigError(detail::concat("filter set '", spec, "': expected a name (", known,
@@ -478,6 +489,32 @@ std::vector<std::string> namedFilterSets() {
     std::vector<std::string> out;
     for (const auto& kv : namedSets()) out.push_back(kv.first);
     return out;
+}
+
+std::string teemKernelSpec(const Kernel1D& k) {
+    auto [base, order] = splitDerivative(k.spec());
+    const std::size_t colon = base.find(':');
+    const std::string name = base.substr(0, colon);
+    const std::string args = colon == std::string::npos ? std::string() : base.substr(colon + 1);
+    const std::string ds = order == 0 ? "" : order == 1 ? "d" : order == 2 ? "dd" : "ddd";
+    if (order > 3) return "";
+    if (name == "tent") return order == 0 ? "tent" : "";
+    if (name == "bspline3") return "bspln3" + ds;
+    if (name == "bspline5") return "bspln5" + ds;
+    if (name == "ctmr") return order <= 2 ? "ctmr" + ds : "";
+    if (name == "c4hexic") return order <= 2 ? "c4hexic" + ds : "";
+    if (name == "bc" && order <= 2) {
+        const std::vector<std::string> f = splitList(args, ',');
+        return "cubic" + ds + ":" + formatDouble(parseSpecNumber(f[0], "bc")) + "," +
+               formatDouble(parseSpecNumber(f[1], "bc"));
+    }
+    if (name == "tmf" && order == 0) {
+        std::vector<std::string> f = splitList(args, ',');
+        std::string out = "tmf:" + f[0] + "," + f[1] + "," + f[2];
+        if (f.size() == 4) out += "," + formatDouble(parseSpecNumber(f[3], "tmf"));
+        return out;
+    }
+    return "";
 }
 
 std::vector<std::string> registeredKernelSpecs() {

@@ -30,9 +30,13 @@ public:
     Kernel1D(int support, int degree, std::vector<double> coef, int derivativeOrder,
              std::string name = {});
 
-    /// @brief Parse a spec: a named kernel ("bspline3", "ctmr", "bc:1/3,1/3", "tmf:1,3,4", ...),
-    /// optionally differentiated with ":d1" / ":d2" ("bspline3:d2"), or a raw table
-    /// ("poly:S,deg,derivOrder:c0 c1 ..."). @throw ConfigError naming the spec and the known names
+    /// @brief Parse a spec: a named kernel (tent, bspline3, bspline5, ctmr, c4hexic,
+    /// "bc:B,C", "tmf:D,C,A[,a]", "design:D,C,A,S,N" solved by curvature/filter_design.h),
+    /// optionally differentiated with ":d1" / ":d2" ("bspline3:d2"; refused for a kernel that
+    /// is discontinuous, whose table derivative would miss the jumps), a Teem name (bspln3,
+    /// ctmrd, c4hexicdd, ...), or a raw table ("poly:S,deg,derivOrder:c0 c1 ..."). Numbers
+    /// may be fractions ("bc:1/3,1/3"). See docs/readme/kernels.md.
+    /// @throw ConfigError naming the spec and the known names
     static Kernel1D fromSpec(std::string_view spec);
     /// @brief fromSpec(k.spec()) == k.
     std::string spec() const;
@@ -66,8 +70,11 @@ private:
 struct FilterSet {
     Kernel1D value, d1, d2;
 
-    /// @brief A named set (`bspline3`, `catmull-rom`, `ctmr-bspline3`, `c4hexic`, `moller8`) or a
-    /// custom triple of kernel specs separated by '/': "ctmr/bspline3:d1/bspline3:d2".
+    /// @brief A named set (`bspline3`, `bspline5`, `catmull-rom`, `ctmr-bspline3` = paper
+    /// Fig. 3(d), `c4hexic`, `moller8` = Fig. 3(b): tmf:0,3,4/tmf:1,3,4/tmf:2,3,4) or a custom
+    /// triple of kernel specs separated by '/': "ctmr/bspline3:d1/bspline3:d2". A '/' inside a
+    /// fraction ("bc:1/3,1/3/bc:1/3,1/3:d1/bc:1/3,1/3:d2") is not a separator: a separator is
+    /// followed by a letter.
     /// @throw ConfigError
     static FilterSet fromSpec(std::string_view spec);
     std::string spec() const;  ///< "v/d1/d2" of kernel specs; fromSpec(spec()) reproduces it
@@ -85,5 +92,10 @@ std::vector<std::string> namedFilterSets();
 /// @brief Every kernel spec that exists (named kernels with their derivatives, the tmf family,
 /// the moller8 set). Property tests iterate over this.
 std::vector<std::string> registeredKernelSpecs();
+
+/// @brief The spec Teem's nrrdKernelParse takes for the same kernel (for `teem-gprobe -k00`
+/// and friends): "bspln3", "ctmrdd", "c4hexicd", "cubic:0.5,0.25", "tmf:1,3,4", ...; numbers
+/// in decimal (Teem reads no fractions). Empty when Teem has no equivalent.
+std::string teemKernelSpec(const Kernel1D& k);
 
 }  // namespace curvflow::curvature
