@@ -185,7 +185,7 @@ TEST(FilterDesign, ReproducesEveryUniqueTmfMember) {
             }
         }
     }
-    EXPECT_GE(unique, 70);
+    EXPECT_EQ(unique, 71);
 }
 
 TEST(FilterDesign, Fig3bSetIsUnique) {

@@ -60,8 +60,18 @@ double compare(const Kernel1D& ours, const std::string& teemSpec, double* teemHa
 
 }  // namespace
 
+/// The struct above is Teem 1.12's layout; check it on a kernel we know before trusting it.
+static bool teemLayoutMatches() {
+    const TeemKernel* tk = nullptr;
+    double parm[16] = {0.0};
+    if (teemParse()(&tk, parm, "tent") != 0 || !tk) return false;
+    return std::string(tk->name) == "tent" && tk->numParm == 1 && parm[0] == 1.0 &&
+           tk->support(parm) == 1.0 && tk->eval1_d(0.25, parm) == 0.75;
+}
+
 TEST(KernelTeem, SameKernelsAsTeem) {
     if (!teemParse()) GTEST_SKIP() << "libteem (Debian teem-apps) is not installed";
+    if (!teemLayoutMatches()) GTEST_SKIP() << "libteem is not Teem 1.12 (NrrdKernel layout differs)";
     int compared = 0;
     for (const std::string& spec : registeredKernelSpecs()) {
         const Kernel1D k = Kernel1D::fromSpec(spec);
