@@ -143,6 +143,33 @@ double noiseGainOf(const Vector& c, int S, int N) {
     return g;
 }
 
+/// Monomial coefficients (rows: power k) of the orthonormal shifted Legendre polynomials
+/// phi_i(u) = sqrt(2i+1) P_i(2u - 1) on [0, 1] (columns: i): int_0^1 phi_i phi_j = delta_ij.
+Matrix orthonormalBasis(int degree) {
+    const int n1 = degree + 1;
+    Matrix M = Matrix::Zero(n1, n1);
+    for (int i = 0; i < n1; ++i) {
+        for (int k = 0; k <= i; ++k) {
+            M(k, i) = std::sqrt(2.0 * i + 1) * (((i + k) % 2) ? -1.0 : 1.0) * binomial(i, k) *
+                      binomial(i + k, k);
+        }
+    }
+    return M;
+}
+
+/// Legendre coefficients of a table given by monomial coefficients, piece by piece:
+/// ||legendreCoefficients(c)||^2 = int k(x)^2 dx.
+Matrix legendreCoefficients(const Matrix& monomial, int support, int degree) {
+    const int n1 = degree + 1;
+    const Matrix M = orthonormalBasis(degree);  // upper triangular: c = M y
+    Matrix out(monomial.rows(), monomial.cols());
+    for (int p = 0; p < support; ++p) {
+        out.middleRows(p * n1, n1) =
+            M.triangularView<Eigen::Upper>().solve(monomial.middleRows(p * n1, n1));
+    }
+    return out;
+}
+
 Solved solveSystem(const System& sys, const FilterDesignSpec& s) {
     const int m = static_cast<int>(sys.rows.size()), n = sys.unknowns;
     Matrix A(m, n);
@@ -159,25 +186,19 @@ Solved solveSystem(const System& sys, const FilterDesignSpec& s) {
     int rank = 0;
     for (int i = 0; i < sv.size(); ++i) rank += sv[i] > tol ? 1 : 0;
     out.rank = rank;
-    // least-squares, least-norm particular solution
+    // least-squares, least-norm particular solution x0 = V S^+ U^T b (choice "norm")
     Vector x0 = Vector::Zero(n);
     const Vector utb = svd.matrixU().transpose() * b;
     for (int i = 0; i < rank; ++i) x0 += svd.matrixV().col(i) * (utb[i] / sv[i]);
     Vector x = x0;
     if (rank < n && s.choice == FilterDesignSpec::Choice::MinimumNoiseGain) {
-        // minimise (x0 + Z z)^T Q (x0 + Z z) over the null space Z: Q = Gram matrix of the
-        // monomials on each piece, Q_ij = 1/(i+j+1) (block diagonal)
+        // least int k^2 over x0 + Z z (Z: null space of A). In the orthonormal Legendre
+        // coordinates W of each piece int k^2 = ||W (x0 + Z z)||^2: a least-squares problem
+        // in z, solved by QR (no normal equations, so no squared Hilbert conditioning).
         const Matrix Z = svd.matrixV().rightCols(n - rank);
-        const int n1 = s.degree + 1;
-        Matrix Q = Matrix::Zero(n, n);
-        for (int p = 0; p < s.support; ++p) {
-            for (int i = 0; i < n1; ++i) {
-                for (int j = 0; j < n1; ++j) Q(p * n1 + i, p * n1 + j) = 1.0 / (i + j + 1);
-            }
-        }
-        const Matrix ZQZ = Z.transpose() * Q * Z;
-        const Vector rhs = -(Z.transpose() * (Q * x0));
-        const Vector z = ZQZ.ldlt().solve(rhs);
+        const Matrix WZ = legendreCoefficients(Z, s.support, s.degree);
+        const Vector Wx0 = legendreCoefficients(x0, s.support, s.degree);
+        const Vector z = WZ.colPivHouseholderQr().solve(-Wx0);
         x = x0 + Z * z;
     }
     out.c = x;

@@ -19,7 +19,10 @@
 /// gain**: the one minimising int k(x)^2 dx, which is the average over sample offsets of
 /// sum_j w_j(t)^2, i.e. the variance a filter passes on from unit-variance i.i.d. noise in
 /// the samples. This choice does not depend on how the table is parameterised and is unique
-/// (int k^2 is positive definite on piecewise polynomials). The alternative
+/// (int k^2 is positive definite on piecewise polynomials). It is computed from the SVD's
+/// particular solution x0 and null space Z as the least-squares problem
+/// min_z ||W (x0 + Z z)||, W the change to the orthonormal shifted-Legendre basis of each
+/// piece (where the squared coefficient norm is int k^2 exactly). The alternative
 /// `MinimumCoefficientNorm` returns the pseudo-inverse solution (least Euclidean norm of
 /// the coefficient vector; basis-dependent, offered for comparison).
 #pragma once

@@ -224,6 +224,46 @@ TEST(FilterDesign, ChoiceAmongInfinitelyMany) {
     EXPECT_EQ(Kernel1D::fromSpec("design:1,0,3,6,2"), quiet.kernel);
 }
 
+TEST(FilterDesign, LeastNoiseGainIsStationary) {
+    // the least-noise filter q is orthogonal (in L2) to every direction that stays feasible,
+    // e.g. the difference to the least-coefficient-norm solution: int q (n - q) = 0
+    auto inner = [](const Kernel1D& a, const Kernel1D& b) {
+        const int n1 = a.degree() + 1;
+        double v = 0.0;
+        for (int p = 0; p < a.support(); ++p) {
+            for (int i = 0; i < n1; ++i) {
+                for (int j = 0; j < n1; ++j) {
+                    v += a.coefficients()[p * n1 + i] * b.coefficients()[p * n1 + j] / (i + j + 1);
+                }
+            }
+        }
+        return v;
+    };
+    int tested = 0;
+    for (const char* spec : {"n,n,3,4,2", "0,3,2,4,7", "1,n,4,6,3", "2,1,4,8,3", "1,0,3,8,5",
+                             "0,1,2,6,3", "2,2,3,8,5"}) {
+        SCOPED_TRACE(spec);
+        FilterDesignSpec s = FilterDesignSpec::parseArgs(spec);
+        const FilterDesignResult q = designFilter(s);
+        s.choice = FilterDesignSpec::Choice::MinimumCoefficientNorm;
+        const FilterDesignResult n = designFilter(s);
+        ASSERT_TRUE(q.ok() && n.ok());
+        ASSERT_GT(q.freeParameters, 0);
+        std::vector<double> diff(q.kernel.coefficients().size());
+        for (std::size_t i = 0; i < diff.size(); ++i) {
+            diff[i] = n.kernel.coefficients()[i] - q.kernel.coefficients()[i];
+        }
+        const Kernel1D d(s.support, s.degree, diff, s.derivative);
+        const double dd = inner(d, d), qq = inner(q.kernel, q.kernel);
+        if (dd < 1e-20) continue;  // both choices agree
+        EXPECT_LE(std::fabs(inner(q.kernel, d)), 1e-9 * std::sqrt(qq * dd));
+        EXPECT_NEAR(q.noiseGain, qq, 1e-12 * qq);
+        EXPECT_LT(q.noiseGain, n.noiseGain);
+        ++tested;
+    }
+    EXPECT_GE(tested, 5);
+}
+
 TEST(FilterDesign, ImpossibleRequestsExplainThemselves) {
     // support below d + k
     FilterDesignResult r = designFilter(request(2, 1, 4, 4, 3));
