@@ -46,6 +46,24 @@ T bandDiff(const AccT& acc, const Coord& ijk, int a, const T& centre) {
     return T(0);
 }
 
+/// Band within which the normals are processed (voxels): interface voxels (|phi| < 1) and
+/// their neighbours, with a margin.
+constexpr double kInnerBand = 2.5;
+
+/// Deactivate the voxels of `normals` beyond the inner band.
+void restrictToInnerBand(const openvdb::FloatGrid& phi, Vec3fTree& normals, bool threaded) {
+    const float limit = float(kInnerBand * phi.voxelSize()[0]);
+    openvdb::tree::LeafManager<Vec3fTree> leafs(normals);
+    forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
+        auto& leaf = leafs.leaf(n);
+        const auto* src = phi.tree().probeConstLeaf(leaf.origin());
+        if (!src) return;
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            if (!(std::abs(src->getValue(it.pos())) < limit)) it.setValueOff();
+        }
+    });
+}
+
 /// N0 = grad phi / |grad phi| at every band voxel.
 void computeNormals(const openvdb::FloatGrid& phi, Vec3fTree& normals, bool threaded) {
     openvdb::tree::LeafManager<Vec3fTree> leafs(normals);
@@ -144,43 +162,59 @@ public:
 
 protected:
     bool advance(double dt, double& rms, double& maxChange) override {
-        using Stencil = openvdb::math::CurvatureStencil<openvdb::FloatGrid>;
         const openvdb::FloatGrid& phi = *mGrid;
         const bool threaded = mParams.threaded;
         const double dx = phi.voxelSize()[0];
 
-        // 1. Normals from phi.
+        // 1. Normals from phi, on the inner band |phi| < kInnerBand dx: the refit needs them
+        // only at interface voxels and their neighbours; beyond, Neumann (N is constant
+        // along the normal of a signed distance).
         Vec3fTree normals(phi.tree(), Vec3f(0.f), openvdb::TopologyCopy());
+        restrictToInnerBand(phi, normals, threaded);
         computeNormals(phi, normals, threaded);
+        Vec3fTree normals0(normals);
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy).
         std::unique_ptr<FloatTree> g;
         if (mAnisotropic) {
             Vec3fTree regularised(normals);
             diffuseNormals(regularised, nullptr, mParams.regularizationIterations, threaded);
-            g = std::make_unique<FloatTree>(phi.tree(), 1.f, openvdb::TopologyCopy());
+            g = std::make_unique<FloatTree>(normals, 1.f, openvdb::TopologyCopy());
             conductance(regularised, mParams.conductance, *g, threaded);
         }
         diffuseNormals(normals, g.get(), mParams.normalIterations, threaded);
 
-        // 3. Refit phi to the processed normals: dphi/dt = |grad phi| (kappa - div N).
-        FloatTree div(phi.tree(), 0.f, openvdb::TopologyCopy());
-        divergence(normals, dx, div, threaded);
+        // 3. Refit phi to the processed normals: dphi/dt = |grad phi| (kappa - div N), with
+        // kappa = div N0 by the same central differences as div N, so that wherever the
+        // processing left the normals alone (a clean sphere, a kept crease) the force is
+        // exactly zero rather than the difference of two discretisations.
+        FloatTree divTarget(normals, 0.f, openvdb::TopologyCopy());
+        divergence(normals, dx, divTarget, threaded);
+        FloatTree divNow(normals, 0.f, openvdb::TopologyCopy());
         struct State {
-            Stencil s;
-            openvdb::tree::ValueAccessor<const FloatTree> div;
+            openvdb::tree::ValueAccessor<const FloatTree> target, now;
+            openvdb::tree::ValueAccessor<const FloatTree> phi;
         };
         double sumSq = 0.0;
         maxChange = 0.0;
         bool finite = true;
+        const double invDx = 1.0 / dx;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
+            if (r > 0) computeNormals(phi, normals0, threaded);
+            divergence(normals0, dx, divNow, threaded);
             const ChangeSums c = updateBand(
-                *mGrid, threaded, [&] { return State{Stencil(phi), {div}}; },
-                [dt](State& st, const Coord& ijk, float v) {
-                    st.s.moveTo(ijk, v);
-                    const double kappaNormGrad = 2.0 * double(st.s.meanCurvatureNormGrad());
-                    const double normGrad = st.s.gradient().length();
-                    return dt * (kappaNormGrad - normGrad * double(st.div.getValue(ijk)));
+                *mGrid, threaded,
+                [&] { return State{{divTarget}, {divNow}, {phi.tree()}}; },
+                [dt, invDx](State& st, const Coord& ijk, float v) {
+                    float now, target;
+                    if (!st.now.probeValue(ijk, now)) return 0.0;  // outer band: tracker's job
+                    target = st.target.getValue(ijk);
+                    double g2 = 0.0;
+                    for (int a = 0; a < 3; ++a) {
+                        const double d = bandDiff(st.phi, ijk, a, v) * invDx;
+                        g2 += d * d;
+                    }
+                    return dt * std::sqrt(g2) * (double(now) - double(target));
                 });
             sumSq += c.rms() * c.rms();
             maxChange = std::max(maxChange, c.maxAbs);

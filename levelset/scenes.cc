@@ -432,13 +432,9 @@ openvdb::FloatGrid::Ptr meshToLevelSet(const std::filesystem::path& path, int vo
              ": degenerate or non-finite bounding box");
     const double dx = longest / voxelsAcross;
     auto xform = openvdb::math::Transform::createLinearTransform(dx);
-    std::vector<openvdb::Vec3s> indexPoints(m.points.size());
-    for (std::size_t i = 0; i < m.points.size(); ++i) {
-        indexPoints[i] = openvdb::Vec3s(xform->worldToIndex(openvdb::Vec3d(m.points[i])));
-    }
-    std::vector<openvdb::Vec4I> quads;
+    std::vector<openvdb::Vec4I> quads;  // meshToLevelSet takes world-space points
     auto grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
-        *xform, indexPoints, m.triangles, quads, float(halfWidthVoxels));
+        *xform, m.points, m.triangles, quads, float(halfWidthVoxels));
     grid->setName("surface");
     return grid;
 }
@@ -463,8 +459,7 @@ openvdb::FloatGrid::Ptr volumeToLevelSet(const openvdb::FloatGrid& volume, doubl
     }
     CF_CHECK(ConfigError, !points.empty(), "no voxel of '", volume.getName(),
              "' crosses the isovalue ", iso, " [hint: check --iso against the value range]");
-    const openvdb::math::Transform& xform = volume.transform();
-    for (auto& p : points) p = openvdb::Vec3s(xform.worldToIndex(openvdb::Vec3d(p)));
+    const openvdb::math::Transform& xform = volume.transform();  // points are world space
     auto grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(xform, points, triangles,
                                                                    quads, float(halfWidthVoxels));
     grid->setName("surface");

@@ -1,0 +1,285 @@
+// SPDX-License-Identifier: Apache-2.0
+/// Evolvers against analytic laws: sphere under mean-curvature flow, sphere fixed under
+/// total-curvature flow, noise removal, crease keeping, fourth-order stability bound, failure
+/// statuses, stop rules, thread-count independence. Small grids (24-48 voxels).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "curvature/util/error.h"
+#include "levelset/evolver.h"
+#include "levelset/narrow_band.h"
+#include "levelset/scenes.h"
+
+using namespace curvflow;
+using namespace curvflow::levelset;
+
+namespace {
+
+/// Mean distance from the origin of the zero crossing (interface voxels projected onto
+/// phi = 0 with the central-difference gradient), world units.
+double meanRadius(const openvdb::FloatGrid& phi) {
+    const double dx = phi.voxelSize()[0];
+    auto acc = phi.getConstAccessor();
+    double sum = 0.0;
+    std::size_t n = 0;
+    for (auto it = phi.cbeginValueOn(); it; ++it) {
+        if (!(std::abs(*it) < dx)) continue;
+        const openvdb::Coord ijk = it.getCoord();
+        openvdb::Vec3d g;
+        for (int a = 0; a < 3; ++a) {
+            openvdb::Coord p = ijk, m = ijk;
+            p[a] += 1;
+            m[a] -= 1;
+            g[a] = (acc.getValue(p) - acc.getValue(m)) / (2.0 * dx);
+        }
+        const openvdb::Vec3d x = phi.indexToWorld(ijk) - g * (double(*it) / g.lengthSqr());
+        sum += x.length();
+        ++n;
+    }
+    return n ? sum / double(n) : 0.0;
+}
+
+/// Mean |offset| (voxels) of the zero crossing at the csg's convex box-edge samples.
+double meanBoxEdgeOffset(const openvdb::FloatGrid& phi, const SceneSpec& spec) {
+    double sum = 0.0;
+    int n = 0;
+    for (const CreaseSample& c : sceneCreases(spec)) {
+        if (!c.convex || std::abs(c.pointWorld[2]) > 0.6) continue;  // box edges only
+        const double off = creaseOffsetVoxels(phi, c);
+        sum += std::isfinite(off) ? std::abs(off) : 10.0;
+        ++n;
+    }
+    return sum / n;
+}
+
+/// RMS distance (voxels) to the true csg over central patches of the box faces (away from
+/// every edge by >= 0.2 world units): the face roughness.
+double faceRoughness(const openvdb::FloatGrid& phi, const SceneSpec& truth) {
+    const double dx = phi.voxelSize()[0];
+    auto acc = phi.getConstAccessor();
+    double sumSq = 0.0;
+    std::size_t n = 0;
+    for (auto it = phi.cbeginValueOn(); it; ++it) {
+        if (!(std::abs(*it) < dx)) continue;
+        const openvdb::Coord ijk = it.getCoord();
+        openvdb::Vec3d g;
+        for (int a = 0; a < 3; ++a) {
+            openvdb::Coord p = ijk, m = ijk;
+            p[a] += 1;
+            m[a] -= 1;
+            g[a] = (acc.getValue(p) - acc.getValue(m)) / (2.0 * dx);
+        }
+        const openvdb::Vec3d x = phi.indexToWorld(ijk) - g * (double(*it) / g.lengthSqr());
+        const double ax = std::abs(x[0]), ay = std::abs(x[1]), az = std::abs(x[2]);
+        const bool xFace = ax > 0.9 && ay < 0.35 && az < 0.35;
+        const bool yFace = ay > 0.45 && ax > 0.5 && ax < 0.8 && az < 0.35;
+        if (!xFace && !yFace) continue;
+        const double d = sceneDistance(truth, x) / dx;
+        sumSq += d * d;
+        ++n;
+    }
+    return n ? std::sqrt(sumSq / double(n)) : 0.0;
+}
+
+}  // namespace
+
+TEST(MeanCurvatureFlow, SphereFollowsRSquaredLawAndConvergesInDx) {
+    // r(t)^2 = r0^2 - 4t for speed kappa = k1 + k2 (OpenVDB's mean (k1+k2)/2 would give 2t).
+    const double T = 0.03;
+    double err[2] = {0, 0};
+    const int res[2] = {24, 48};
+    for (int i = 0; i < 2; ++i) {
+        auto e = makeEvolver("mcf", makeScene("sphere,voxels=" + std::to_string(res[i])));
+        StopRules rules;
+        rules.maxIterations = 0;
+        rules.maxTime = T;
+        const RunResult r = run(*e, rules);
+        ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
+        EXPECT_NEAR(e->time(), T, 1e-12);
+        const double exact = std::sqrt(1.0 - 4.0 * T);
+        const double dx = e->grid().voxelSize()[0];
+        err[i] = std::abs(meanRadius(e->grid()) - exact);
+        std::printf("[mcf sphere] voxels %d: r %.5f exact %.5f error %.3g world = %.3f dx, %d it\n",
+                    res[i], meanRadius(e->grid()), exact, err[i], err[i] / dx, r.iterations);
+        EXPECT_LT(err[i], 0.5 * dx);  // stated O(dx) bound: half a voxel
+    }
+    EXPECT_LT(err[1], 0.5 * err[0] * 1.05);  // at least linear when dx halves
+}
+
+TEST(IsotropicFlow, CleanSphereStaysWhereItIs) {
+    auto e = makeEvolver("iso", makeScene("sphere,voxels=32"));
+    const double dx = e->grid().voxelSize()[0];
+    const double r0 = meanRadius(e->grid());
+    StopRules rules;
+    rules.maxIterations = 100;
+    const RunResult r = run(*e, rules);
+    ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
+    const double drift = std::abs(meanRadius(e->grid()) - r0) / dx;
+    std::printf("[iso clean sphere] radius drift %.4f voxels over 100 iterations\n", drift);
+    EXPECT_LT(drift, 0.05);
+}
+
+TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
+    const SceneSpec truth = parseSceneSpec("sphere,voxels=32");
+    auto e = makeEvolver("iso", makeScene("sphere,voxels=32,noise=0.5,seed=2"));
+    const double before = shapeError(e->grid(), truth).rmsVoxels;
+    std::printf("[sphere] clean discretisation RMS %.4f voxels\n",
+                shapeError(*makeScene(truth), truth).rmsVoxels);
+    StopRules rules;
+    rules.maxIterations = 60;
+    double prev = std::numeric_limits<double>::infinity(), worstRise = 0.0;
+    const RunResult r = run(*e, rules, [&](const openvdb::FloatGrid&, const StepStats& s) {
+        worstRise = std::max(worstRise, (s.energy - prev) / prev);
+        prev = s.energy;
+        return true;
+    });
+    ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
+    const double after = shapeError(e->grid(), truth).rmsVoxels;
+    std::printf("[iso noisy sphere] RMS %.4f -> %.4f voxels (%.1fx); energy %.4g -> %.4g, "
+                "worst relative rise %.2g\n", before, after, before / after, r.initial.energy,
+                r.last.energy, worstRise);
+    EXPECT_GT(before / after, 10.0);
+    EXPECT_LT(worstRise, 1e-3);
+    EXPECT_LT(r.last.energy, 0.5 * r.initial.energy);
+}
+
+TEST(AnisotropicFlow, KeepsCsgEdgesWhereIsotropicRoundsThem) {
+    const SceneSpec truth = parseSceneSpec("csg,voxels=40");
+    const std::string noisy = "csg,voxels=40,noise=0.5,seed=5";
+    const double faces0 = faceRoughness(*makeScene(noisy), truth);
+    double faces[2], edges[2];
+    const char* methods[2] = {"iso", "aniso"};
+    for (int m = 0; m < 2; ++m) {
+        auto e = makeEvolver(methods[m], makeScene(noisy));
+        StopRules rules;
+        rules.maxIterations = 40;
+        const RunResult r = run(*e, rules);
+        ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
+        if (m == 0) std::printf("[csg] initial mean box-edge offset %.3f voxels\n",
+                                meanBoxEdgeOffset(*makeScene(noisy), truth));
+        faces[m] = faceRoughness(e->grid(), truth);
+        edges[m] = meanBoxEdgeOffset(e->grid(), truth);
+        std::printf("[%s csg] face roughness %.3f -> %.3f voxels, mean box-edge offset %.3f "
+                    "voxels, %.1f ms/iteration\n", methods[m], faces0, faces[m], edges[m],
+                    1e3 * r.seconds / r.iterations);
+    }
+    EXPECT_LT(faces[1], 0.5 * faces0);     // anisotropic denoises the faces ...
+    EXPECT_LT(edges[1], 0.5);              // ... and keeps the edges within half a voxel
+    EXPECT_GT(edges[0], edges[1]);         // where isotropic rounds them more
+}
+
+TEST(FourthOrderFlow, StableBelowItsBoundDivergesAbove) {
+    for (double factor : {0.5, 4.0}) {
+        EvolverParams p;
+        p.dtFactor = factor;
+        auto e = makeEvolver("fourth", makeScene("sphere,voxels=24,noise=0.3,seed=1"), p);
+        StopRules rules;
+        rules.maxIterations = 60;
+        const RunResult r = run(*e, rules);
+        std::printf("[fourth] dt factor %.1f: %s (%s) after %d iterations, energy %.4g -> %.4g\n",
+                    factor, runStatusName(r.status), r.reason.c_str(), r.iterations,
+                    r.initial.energy, r.last.energy);
+        if (factor < 1.0) {
+            EXPECT_EQ(r.status, RunStatus::Ok) << r.reason;
+            EXPECT_EQ(r.iterations, 60);
+            EXPECT_LE(r.last.energy, r.initial.energy * 1.01);
+        } else {
+            EXPECT_EQ(r.status, RunStatus::Diverged) << r.reason;
+        }
+    }
+}
+
+TEST(Run, NaNInputIsReportedAsDivergedNotThrown) {
+    auto grid = makeScene("sphere,voxels=24");
+    grid->tree().setValue(grid->cbeginValueOn().getCoord(), std::numeric_limits<float>::quiet_NaN());
+    for (const std::string& m : methodNames()) {
+        auto e = makeEvolver(m, grid->deepCopy());
+        int calls = 0;
+        const RunResult r = run(*e, StopRules{}, [&](const openvdb::FloatGrid&, const StepStats& s) {
+            ++calls;
+            EXPECT_FALSE(s.finite);
+            return true;
+        });
+        EXPECT_EQ(r.status, RunStatus::Diverged) << m;
+        EXPECT_NE(r.reason.find("NaN"), std::string::npos) << r.reason;
+        EXPECT_EQ(r.iterations, 0);
+        EXPECT_EQ(calls, 1);
+    }
+}
+
+TEST(Run, StopRulesAndCollapse) {
+    StopRules rules;
+    rules.maxIterations = 1000;
+    rules.rmsToleranceVoxels = 0.02;
+    auto e = makeEvolver("iso", makeScene("sphere,voxels=24,noise=0.5"));
+    RunResult r = run(*e, rules);
+    EXPECT_EQ(r.status, RunStatus::Ok);
+    EXPECT_LT(r.iterations, 1000);
+    EXPECT_NE(r.reason.find("RMS"), std::string::npos) << r.reason;
+    EXPECT_LT(r.last.rmsChangeVoxels, 0.02);
+
+    // A small sphere under mean-curvature flow vanishes at t = r0^2 / 4: collapsed.
+    auto small = makeEvolver("mcf", makeScene("sphere,voxels=12"));
+    StopRules until;
+    until.maxIterations = 0;
+    until.maxTime = 0.5;
+    r = run(*small, until);
+    EXPECT_EQ(r.status, RunStatus::Collapsed) << r.reason;
+
+    // Hook may stop the run.
+    auto h = makeEvolver("mcf", makeScene("sphere,voxels=24"));
+    int seen = -1;
+    r = run(*h, StopRules{}, [&](const openvdb::FloatGrid&, const StepStats& s) {
+        seen = s.iteration;
+        return s.iteration < 3;
+    });
+    EXPECT_EQ(r.status, RunStatus::Ok);
+    EXPECT_EQ(seen, 3);
+    EXPECT_EQ(r.iterations, 3);
+    EXPECT_THROW(run(*h, StopRules{0, 0.0}), ConfigError);
+}
+
+TEST(Evolver, ConfigurationErrorsAndBand) {
+    EXPECT_THROW(makeEvolver("heat", makeScene("sphere,voxels=16")), ConfigError);
+    EvolverParams p;
+    p.halfWidthVoxels = 2;
+    EXPECT_THROW(makeEvolver("iso", makeScene("sphere,voxels=16"), p), ConfigError);
+    p = {};
+    p.conductance = 0.0;
+    EXPECT_THROW(makeEvolver("aniso", makeScene("sphere,voxels=16"), p), ConfigError);
+    p = {};
+    p.halfWidthVoxels = 5;
+    auto e = makeEvolver("mcf", makeScene("sphere,voxels=16"), p);
+    EXPECT_EQ(bandHalfWidthVoxels(e->grid()), 5);
+    e->step(e->dt());
+    EXPECT_EQ(bandHalfWidthVoxels(e->grid()), 5);
+    for (const std::string& m : methodNames()) {
+        auto f = makeEvolver(m, makeScene("sphere,voxels=16"));
+        EXPECT_GE(f->halfWidthVoxels(), 3);
+        EXPECT_GT(f->stableDt(), 0.0);
+        EXPECT_EQ(f->name(), m);
+    }
+}
+
+TEST(Evolver, ThreadCountDoesNotChangeTheResult) {
+    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
+        EvolverParams serial;
+        serial.threaded = false;
+        auto a = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=9"));
+        auto b = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=9"), serial);
+        for (int i = 0; i < 3; ++i) {
+            const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
+            EXPECT_EQ(sa.energy, sb.energy);
+            EXPECT_EQ(sa.rmsChangeVoxels, sb.rmsChangeVoxels);
+        }
+        ASSERT_EQ(a->grid().activeVoxelCount(), b->grid().activeVoxelCount());
+        auto acc = b->grid().getConstAccessor();
+        std::size_t differ = 0;
+        for (auto it = a->grid().cbeginValueOn(); it; ++it)
+            differ += (*it != acc.getValue(it.getCoord()));
+        EXPECT_EQ(differ, 0u) << m;
+    }
+}
