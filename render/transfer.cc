@@ -572,19 +572,7 @@ void TransferFunction::prepare(double voxelSizeWorld, double stepWorld, double r
     mStepRatio = stepWorld / refStepWorld;
     for (Stage& s : mColor) {
         if (s.kind == Stage::Kind::ThicknessContours) {
-            // Eq. 5 as a 2D table over (kv, v.n); kv beyond 1/T clamps (the Eq.'s clamp).
-            const double tw = s.thicknessVoxels * voxelSizeWorld;
-            const int na = 65, nb = 513;
-            std::vector<double> data(std::size_t(na) * nb);
-            for (int j = 0; j < nb; ++j) {
-                const double ndotv = -1.0 + 2.0 * j / (nb - 1);
-                for (int i = 0; i < na; ++i) {
-                    const double kv = (1.0 / tw) * i / (na - 1);
-                    data[std::size_t(j) * na + i] = thicknessContour(kv, ndotv, tw);
-                }
-            }
-            s.table = Table::make2D({Measure::View, 0.0, 1.0 / tw}, {Measure::NdotV, -1.0, 1.0},
-                                    na, nb, 1, std::move(data));
+            s.width = s.thicknessVoxels * voxelSizeWorld;  // T in world units for color()
         } else if (s.kind == Stage::Kind::RidgeValley) {
             // e(k1, k2): white coverage on ridges (k1 >> 0), black on valleys (k2 << 0).
             const int n = 97;
@@ -635,8 +623,10 @@ Eigen::Vector3d TransferFunction::color(const MeasureValues& m) const {
                 break;
             }
             case Stage::Kind::ThicknessContours: {
-                s.table.lookup(m, out);  // Eq. 5 coverage over (kv, v.n)
-                rgb += clamp01(out[0]) * (s.lineColor - rgb);
+                // Eq. 5, evaluated exactly (a table over (kv, v.n) blurs its sqrt near kv = 0).
+                if (thicknessContour(m[Measure::View], m[Measure::NdotV], s.width) > 0.0) {
+                    rgb = s.lineColor;
+                }
                 break;
             }
             case Stage::Kind::RidgeValley: {

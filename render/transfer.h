@@ -75,13 +75,13 @@ struct Stage {
         ColorTable,         ///< table with 3 (RGB, Multiply) or 4 (RGB + coverage, Over) channels
         OpacityTable,       ///< table with 1 channel: opacity per refStepVoxels
         IsoContours,        ///< lines at measure = k * spacing, width in measure units (Fig. 1)
-        ThicknessContours,  ///< Eq. 5 over (kv, v.n), thickness T in voxels (Fig. 7)
+        ThicknessContours,  ///< Eq. 5 over (kv, v.n), thickness T in voxels (Fig. 7), exact
         RidgeValley,        ///< e(k1, k2): lighten ridges, darken valleys (Fig. 9)
         LevoyOpacity,       ///< a(value, |g|) = aMax max(0, 1 - |value - iso| / (w |g|))
     };
     Kind kind = Kind::ColorTable;
     Blend blend = Blend::Multiply;
-    Table table;  ///< ColorTable, OpacityTable; built by prepare() for the analytic kinds
+    Table table;  ///< ColorTable, OpacityTable; RidgeValley's is built by prepare()
 
     // IsoContours
     curvature::Measure measure = curvature::Measure::Mean;

@@ -131,5 +131,124 @@ TEST(RenderSurface, LevelSetSphereCurvatureAovs) {
                 maxTotal, maxDepth);
 }
 
+// Torus SDF: k1 = 1/r (around the tube), k2 = cos(theta) / (R + r cos(theta)) where theta is
+// the angle around the tube measured from the outer equator.
+TEST(RenderSurface, TorusPrincipalCurvatureAovs) {
+    const double R = 0.6, r = 0.25, dx = 0.025;
+    auto grid = test::bandGrid([&](const Eigen::Vector3d& x) { return test::torusSdf(x, R, r); },
+                               0.9, dx, 3.0);
+    RenderSettings s;
+    s.camera = Camera::orthographic({0, -2.0, 2.0}, {0, 0, 0}, {0, 0, 1}, 2.0, {72, 72});
+    s.aovs = {"depth", "k1", "k2"};
+    s.transfer = TransferFunction::preset("k1k2", 1.0 / r);
+    const Image img = render(*grid, s);
+    maybeSave(img, "torus_k1k2");
+    const auto& A = img.channel("A");
+    const auto& depth = img.channel("depth");
+    const auto& k1 = img.channel("k1");
+    const auto& k2 = img.channel("k2");
+    int hits = 0, negative = 0;
+    double e1 = 0.0, e2 = 0.0;
+    for (int y = 0; y < 72; ++y) {
+        for (int x = 0; x < 72; ++x) {
+            const int i = y * 72 + x;
+            if (A[i] == 0.0f) continue;
+            const Ray ray = s.camera.pixelRay(x, y);
+            const Eigen::Vector3d p = ray.at(depth[i]);
+            const double q = std::hypot(p.x(), p.y()) - R;
+            const double cosTheta = q / std::hypot(q, p.z());
+            const double kTube = 1.0 / r, kRing = cosTheta / (R + r * cosTheta);
+            // Skip near-silhouette pixels, where the hit point is sensitive to the depth.
+            Eigen::Vector3d n(p.x(), p.y(), 0.0);
+            n = (q * n.normalized() + Eigen::Vector3d(0, 0, p.z())).normalized();
+            if (std::abs(n.dot(ray.dir)) < 0.2) continue;
+            ++hits;
+            negative += kRing < 0;
+            e1 = std::max(e1, std::abs(k1[i] - std::max(kTube, kRing)));
+            e2 = std::max(e2, std::abs(k2[i] - std::min(kTube, kRing)));
+        }
+    }
+    EXPECT_GT(hits, 1500);
+    EXPECT_GT(negative, 200);  // the saddle-shaped inner half is seen
+    // Tube radius 10 voxels: bspline3 curvature error is a fraction of a percent of 1/r.
+    EXPECT_LT(e1, 0.02 / r);
+    EXPECT_LT(e2, 0.02 / r);
+    std::printf("torus: %d pixels, max |k1 err| %.3e, max |k2 err| %.3e (1/r = %.1f)\n", hits, e1,
+                e2, 1.0 / r);
+}
+
+// Eq. 5 on a sphere seen orthographically: the contour is the ring of image-space width T
+// exactly (|v.n| <= sqrt(T/r (2 - T/r)) <=> distance from the centre >= r - T).
+TEST(RenderSurface, ThicknessContoursHaveImageSpaceThicknessT) {
+    const double R = 1.0, dx = 0.05;
+    auto grid = test::quadraticSphere(R, dx, 1.4);
+    for (double Tvox : {1.0, 2.5}) {
+        RenderSettings s = orthoSettings(2.4, 160);
+        s.filters = FilterSet::fromSpec("catmull-rom");
+        s.shading = Shading::None;
+        s.transfer = TransferFunction::preset("contours", 1.0, Tvox);
+        const Image img = render(*grid, s);
+        maybeSave(img, "sphere_contours_T" + std::to_string(Tvox));
+        const double T = Tvox * dx, pixel = 2.4 / 160;
+        const auto& G = img.channel("G");
+        const auto& A = img.channel("A");
+        int wrong = 0, dark = 0;
+        for (int y = 0; y < 160; ++y) {
+            for (int x = 0; x < 160; ++x) {
+                const int i = y * 160 + x;
+                const Ray ray = s.camera.pixelRay(x, y);
+                const double rho = std::hypot(ray.origin.x(), ray.origin.y());
+                if (A[i] == 0.0f || rho > R - 0.5 * dx) continue;  // silhouette pixels aside
+                const bool isDark = G[i] < 0.5f;
+                dark += isDark;
+                // A pixel away from the ring's inner edge must be classified as Eq. 5 says.
+                if (std::abs(rho - (R - T)) > pixel) wrong += isDark != (rho > R - T);
+            }
+        }
+        EXPECT_EQ(wrong, 0) << "T = " << Tvox;
+        const double ringPixels = M_PI * ((R - 0.5 * dx) * (R - 0.5 * dx) - (R - T) * (R - T)) /
+                                  (pixel * pixel);
+        EXPECT_NEAR(dark, ringPixels, 0.06 * ringPixels) << "T = " << Tvox;
+    }
+}
+
+// Volume mode: the same Levoy shell sampled at 0.5 and 0.25 voxels gives the same image once
+// opacity is corrected for the step (and a visibly different one without the correction).
+TEST(RenderVolume, OpacityCorrectionMakesTheImageIndependentOfTheStep) {
+    const double r = 1.0, dx = 0.05;
+    auto grid = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
+        float(r), openvdb::Vec3f(0, 0, 0), float(dx), 5.0f);
+    auto renderAt = [&](double step, double refStep) {
+        RenderSettings s = orthoSettings(2.4, 64);
+        s.mode = Mode::Volume;
+        s.shading = Shading::None;
+        s.stepVoxels = step;
+        s.refineVoxels = std::min(1e-3, step);
+        s.refStepVoxels = refStep;
+        s.transfer = TransferFunction::fromJson(
+            R"({"opacity": [{"levoy": {"iso": 0.0, "width-voxels": 3.0, "alpha": 0.25}}]})");
+        RenderStats st;
+        Image img = render(*grid, s, &st);
+        return std::make_pair(img, st);
+    };
+    const auto [a, sa] = renderAt(0.5, 1.0);
+    const auto [b, sb] = renderAt(0.25, 1.0);
+    const auto [c, sc] = renderAt(0.25, 0.25);  // no correction: opacity per sample as at 0.5
+    maybeSave(a, "volume_shell_step0.5");
+    double maxAB = 0.0, meanAC = 0.0, meanA = 0.0;
+    const auto &Aa = a.channel("A"), &Ab = b.channel("A"), &Ac = c.channel("A");
+    for (std::size_t i = 0; i < Aa.size(); ++i) {
+        maxAB = std::max(maxAB, double(std::abs(Aa[i] - Ab[i])));
+        meanAC += std::abs(Aa[i] - Ac[i]) / Aa.size();
+        meanA += Aa[i] / Aa.size();
+    }
+    EXPECT_GT(meanA, 0.2);
+    EXPECT_LT(maxAB, 0.02);   // stated tolerance: 0.02 in alpha
+    EXPECT_GT(meanAC, 0.05);  // the correction matters
+    EXPECT_GT(sb.samples, sa.samples);
+    std::printf("opacity correction: max |A(0.5) - A(0.25)| = %.4f; uncorrected mean diff %.4f\n",
+                maxAB, meanAC);
+}
+
 }  // namespace
 }  // namespace curvflow::render
