@@ -112,8 +112,9 @@ std::string validate(const FilterDesignSpec& s) {
     std::ostringstream os;
     if (s.support < 2 || s.support % 2 || s.support > 16) {
         os << "support S must be even and in 2..16, got " << s.support;
-    } else if (s.degree < 0 || s.degree > 15) {
-        os << "degree N must be in 0..15, got " << s.degree;
+    } else if (s.degree < -1 || s.degree > 15) {
+        os << "degree N must be in 0..15 (or -1: the lowest that admits a solution), got "
+           << s.degree;
     } else if (s.derivative < 0 || s.derivative > 6) {
         os << "derivative d must be in 0..6, got " << s.derivative;
     } else if (s.accuracy < 1 || s.accuracy > 12) {
@@ -236,7 +237,8 @@ std::string FilterDesignSpec::spec() const {
     std::string d = derivative == 0 && !interpolating ? "n" : std::to_string(derivative);
     std::string c = continuity < 0 ? "n" : std::to_string(continuity);
     std::string out = "design:" + d + "," + c + "," + std::to_string(accuracy) + "," +
-                      std::to_string(support) + "," + std::to_string(degree);
+                      std::to_string(support);
+    if (degree >= 0) out += "," + std::to_string(degree);
     if (choice == Choice::MinimumCoefficientNorm) out += ",norm";
     return out;
 }
@@ -257,10 +259,19 @@ FilterDesignSpec FilterDesignSpec::parseArgs(std::string_view argsIn) {
         f.push_back(cur);
     }
     const std::string usage =
-        "expected design:D,C,A,S,N[,noise|norm]: D derivative (n = value filter, 0 = "
+        "expected design:D,C,A,S[,N][,noise|norm]: D derivative (n = value filter, 0 = "
         "interpolating value filter, 1, 2, ...), C continuity (n or 0, 1, ...), A accuracy "
-        "(A-EF), S support (even), N polynomial degree; e.g. design:0,1,3,4,3 = Catmull-Rom";
-    CF_CHECK(ConfigError, f.size() == 5 || f.size() == 6, "kernel 'design:", args, "': ", usage);
+        "(A-EF), S support (even), N polynomial degree (omitted: the lowest that admits a "
+        "solution); e.g. design:0,1,3,4,3 = Catmull-Rom";
+    std::string choiceText;
+    if (!f.empty() && (f.back() == "noise" || f.back() == "norm")) {
+        choiceText = f.back();
+        f.pop_back();
+    } else if (f.size() == 6) {
+        choiceText = f.back();
+        f.pop_back();
+    }
+    CF_CHECK(ConfigError, f.size() == 4 || f.size() == 5, "kernel 'design:", args, "': ", usage);
     auto num = [&](const std::string& t, bool allowN) {
         if (allowN && (t == "n" || t == "-1")) return -1;
         char* end = nullptr;
@@ -276,12 +287,14 @@ FilterDesignSpec FilterDesignSpec::parseArgs(std::string_view argsIn) {
     s.continuity = num(f[1], true);
     s.accuracy = num(f[2], false);
     s.support = num(f[3], false);
-    s.degree = num(f[4], false);
-    if (f.size() == 6) {
-        CF_CHECK(ConfigError, f[5] == "noise" || f[5] == "norm", "kernel 'design:", args,
+    s.degree = f.size() == 5 ? num(f[4], false) : -1;
+    CF_CHECK(ConfigError, f.size() == 4 || s.degree >= 0, "kernel 'design:", args,
+             "': degree must be >= 0 (omit it for the lowest that admits a solution)");
+    if (!choiceText.empty()) {
+        CF_CHECK(ConfigError, choiceText == "noise" || choiceText == "norm", "kernel 'design:", args,
                  "': the choice must be 'noise' (least white-noise gain, the default) or 'norm' "
-                 "(least coefficient norm), got '", f[5], "'");
-        s.choice = f[5] == "norm" ? Choice::MinimumCoefficientNorm : Choice::MinimumNoiseGain;
+                 "(least coefficient norm), got '", choiceText, "'");
+        s.choice = choiceText == "norm" ? Choice::MinimumCoefficientNorm : Choice::MinimumNoiseGain;
     }
     const std::string bad = validate(s);
     CF_CHECK(ConfigError, bad.empty(), "kernel 'design:", args, "': ", bad);
@@ -293,6 +306,30 @@ FilterDesignResult designFilter(const FilterDesignSpec& s) {
     r.reason = validate(s);
     if (!r.reason.empty()) {
         r.status = FilterDesignStatus::Invalid;
+        return r;
+    }
+    if (s.degree < 0) {
+        // the lowest degree that admits a solution
+        for (int deg = 0; deg <= 15; ++deg) {
+            FilterDesignSpec t = s;
+            t.degree = deg;
+            FilterDesignResult rt = designFilter(t);
+            if (rt.ok()) {
+                rt.kernel = Kernel1D(rt.kernel.support(), rt.kernel.degree(),
+                                     rt.kernel.coefficients(), rt.kernel.derivativeOrder(), s.spec());
+                return rt;
+            }
+        }
+        r.status = FilterDesignStatus::NoSolution;
+        FilterDesignSpec t = s;
+        t.degree = 15;
+        r.reason = "no " + describeRequest(t).substr(0, describeRequest(t).rfind(", degree")) +
+                   " filter exists for any degree up to 15";
+        if (s.support < s.derivative + s.accuracy) {
+            r.reason += "; a " + std::to_string(s.derivative) + "-D " + std::to_string(s.accuracy) +
+                        "-EF filter needs support S >= d + k = " +
+                        std::to_string(s.derivative + s.accuracy);
+        }
         return r;
     }
     const System sys = buildSystem(s);
@@ -380,6 +417,11 @@ Kernel1D designFilterOrThrow(const FilterDesignSpec& s) {
 }
 
 double designResidual(const FilterDesignSpec& s, const Kernel1D& k) {
+    if (s.degree < 0) {
+        FilterDesignSpec t = s;
+        t.degree = k.degree();
+        return designResidual(t, k);
+    }
     CF_CHECK(ConfigError, k.support() == s.support && k.degree() == s.degree,
              "designResidual: kernel '", k.spec(), "' has S=", k.support(), ", degree ",
              k.degree(), "; the request has S=", s.support, ", degree ", s.degree);

@@ -43,12 +43,14 @@ struct FilterDesignSpec {
     int continuity = 0;          ///< M of C^M; -1 for no continuity requirement
     int accuracy = 1;            ///< k of k-EF, >= 1
     int support = 4;             ///< S, even, 2..16
-    int degree = 3;              ///< N, 0..15 (the probe accepts N <= 15, S <= 8)
+    int degree = 3;              ///< N, 0..15 (the probe accepts N <= 15, S <= 8); -1: the
+                                 ///< lowest degree that admits a solution
     bool interpolating = false;  ///< value filters only: k(j) = delta_j
     Choice choice = Choice::MinimumNoiseGain;
 
-    /// @brief "design:D,C,A,S,N[,norm]" with D = 'n' for a non-interpolating value filter
-    /// and 0 for an interpolating one (Teem's tmf convention), C = 'n' for M = -1.
+    /// @brief "design:D,C,A,S[,N][,norm]" with D = 'n' for a non-interpolating value filter
+    /// and 0 for an interpolating one (Teem's tmf convention), C = 'n' for M = -1, N omitted
+    /// when degree is -1 (lowest feasible).
     std::string spec() const;
     /// @brief Parse the arguments after "design:" ("0,3,4,6,6"). @throw ConfigError
     static FilterDesignSpec parseArgs(std::string_view args);

@@ -443,6 +443,11 @@ const std::map<std::string, std::string>& namedSets() {
         {"ctmr-bspline3", "ctmr/bspline3:d1/bspline3:d2"},  // paper Fig. 3(d)
         {"c4hexic", "c4hexic/c4hexic:d1/c4hexic:d2"},
         {"moller8", "tmf:0,3,4/tmf:1,3,4/tmf:2,3,4"},       // paper Fig. 3(b)
+        // paper Fig. 3(c), the best 4-sample set of the paper's search: value 0-D C3 3-EF
+        // (degree 7), first derivative 1-D C2 2-EF (degree 4); the OCR lost the second
+        // derivative's line, and the only 4-sample 2-EF second-derivative filter is
+        // tmf:2,0,2 (= bspline3:d2; unique at every degree, none is C1)
+        {"moller4", "tmf:0,3,3/tmf:1,2,2/tmf:2,0,2"},
     };
     return table;
 }

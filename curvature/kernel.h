@@ -71,7 +71,8 @@ struct FilterSet {
     Kernel1D value, d1, d2;
 
     /// @brief A named set (`bspline3`, `bspline5`, `catmull-rom`, `ctmr-bspline3` = paper
-    /// Fig. 3(d), `c4hexic`, `moller8` = Fig. 3(b): tmf:0,3,4/tmf:1,3,4/tmf:2,3,4) or a custom
+    /// Fig. 3(d), `c4hexic`, `moller8` = Fig. 3(b): tmf:0,3,4/tmf:1,3,4/tmf:2,3,4, `moller4` =
+    /// Fig. 3(c): tmf:0,3,3/tmf:1,2,2/tmf:2,0,2) or a custom
     /// triple of kernel specs separated by '/': "ctmr/bspline3:d1/bspline3:d2". A '/' inside a
     /// fraction ("bc:1/3,1/3/bc:1/3,1/3:d1/bc:1/3,1/3:d2") is not a separator: a separator is
     /// followed by a letter.

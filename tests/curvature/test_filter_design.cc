@@ -224,6 +224,39 @@ TEST(FilterDesign, ChoiceAmongInfinitelyMany) {
     EXPECT_EQ(Kernel1D::fromSpec("design:1,0,3,6,2"), quiet.kernel);
 }
 
+TEST(FilterDesign, LowestFeasibleDegree) {
+    // design:D,C,A,S without N: the lowest degree that admits a solution
+    const Kernel1D cr = Kernel1D::fromSpec("design:0,1,3,4");
+    EXPECT_EQ(cr.degree(), 3);
+    EXPECT_EQ(cr.spec(), "design:0,1,3,4");
+    EXPECT_EQ(Kernel1D::fromSpec(cr.spec()), cr);
+    EXPECT_LT(maxCoefDiff(cr, Kernel1D::fromSpec("ctmr")), 1e-14);
+    const Kernel1D b3 = Kernel1D::fromSpec("design:n,2,1,4");
+    EXPECT_LT(maxCoefDiff(b3, Kernel1D::fromSpec("bspline3")), 1e-14);
+    // paper Fig. 3(c)'s value filter: 4-sample interpolating C3 3-EF needs degree 7
+    const Kernel1D v = Kernel1D::fromSpec("design:0,3,3,4:d1");
+    EXPECT_EQ(v.degree(), 6);
+    EXPECT_LT(maxCoefDiff(v, Kernel1D::fromSpec("tmf:0,3,3:d1")), 1e-10);
+    const FilterDesignResult r = designFilter(FilterDesignSpec::parseArgs("2,3,3,6"));
+    ASSERT_TRUE(r.ok()) << r.reason;
+    EXPECT_LE(designResidual(FilterDesignSpec::parseArgs("2,3,3,6"), r.kernel), 1e-10);
+    // the only 4-sample 2-EF second-derivative filter is the B-spline's (moller4's d2)
+    for (int N = 1; N <= 7; ++N) {
+        const FilterDesignResult d2 =
+            designFilter(FilterDesignSpec::parseArgs("2,n,2,4," + std::to_string(N)));
+        ASSERT_TRUE(d2.ok()) << d2.reason;
+        EXPECT_EQ(d2.freeParameters, 0) << "degree " << N;
+        for (double x = -2.0; x < 2.0; x += 0.05) {
+            EXPECT_NEAR(d2.kernel(x), Kernel1D::fromSpec("bspline3:d2")(x), 1e-11);
+        }
+    }
+    EXPECT_FALSE(designFilter(FilterDesignSpec::parseArgs("2,1,2,4")).ok());
+    const FilterDesignResult bad = designFilter(FilterDesignSpec::parseArgs("2,0,4,4"));
+    EXPECT_EQ(bad.status, FilterDesignStatus::NoSolution);
+    EXPECT_NE(bad.reason.find("any degree up to 15"), std::string::npos) << bad.reason;
+    EXPECT_NE(bad.reason.find("S >= d + k = 6"), std::string::npos) << bad.reason;
+}
+
 TEST(FilterDesign, LeastNoiseGainIsStationary) {
     // the least-noise filter q is orthogonal (in L2) to every direction that stays feasible,
     // e.g. the difference to the least-coefficient-norm solution: int q (n - q) = 0
@@ -282,7 +315,8 @@ TEST(FilterDesign, ImpossibleRequestsExplainThemselves) {
     EXPECT_EQ(designFilter(request(1, 0, 1, 4, 3, true)).status, FilterDesignStatus::Invalid);
     EXPECT_EQ(designFilter(request(0, 0, 0, 4, 3)).status, FilterDesignStatus::Invalid);
     EXPECT_THROW(designFilterOrThrow(request(0, 2, 3, 4, 3)), ConfigError);
-    EXPECT_THROW(Kernel1D::fromSpec("design:0,1,3,4"), ConfigError);
+    EXPECT_THROW(Kernel1D::fromSpec("design:0,1,3"), ConfigError);
+    EXPECT_THROW(Kernel1D::fromSpec("design:2,1,4,4"), ConfigError);  // no degree helps: S < d+k
     EXPECT_THROW(Kernel1D::fromSpec("design:0,1,3,5,3"), ConfigError);
     EXPECT_THROW(Kernel1D::fromSpec("design:0,1,3,4,3,best"), ConfigError);
 }

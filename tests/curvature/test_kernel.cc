@@ -160,6 +160,17 @@ TEST(FilterSet, NamedSets) {
     EXPECT_EQ(fig3b.support(), 8);
     EXPECT_EQ(fig3b.radius(), 4);
     EXPECT_EQ(FilterSet::fromSpec("c4hexic").support(), 6);
+    // Fig. 3(c): 4-sample, value C3 3-EF degree 7, first derivative C2 2-EF degree 4
+    const FilterSet fig3c = FilterSet::fromSpec("moller4");
+    EXPECT_EQ(fig3c.support(), 4);
+    EXPECT_EQ(fig3c.value.degree(), 7);
+    EXPECT_EQ(fig3c.d1.degree(), 4);
+    EXPECT_EQ(fig3c.d2, Kernel1D::fromSpec("tmf:2,0,2"));
+    double worst = 0.0;
+    for (double x = -2.0; x < 2.0; x += 0.01) {
+        worst = std::max(worst, std::fabs(fig3c.d2(x) - Kernel1D::fromSpec("bspline3:d2")(x)));
+    }
+    EXPECT_LT(worst, 1e-14);
     EXPECT_EQ(FilterSet::fromSpec("catmull-rom").spec(), "ctmr/ctmr:d1/ctmr:d2");
 }
 
