@@ -95,7 +95,7 @@ std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGr
     } else if (method == "aniso") {
         CF_CHECK(ConfigError, params.conductance > 0.0 && std::isfinite(params.conductance),
                  "anisotropic conductance mu must be > 0, got ", params.conductance,
-                 " [hint: 0.15 keeps 90-degree creases; larger is closer to 'iso']");
+                 " [hint: 0.1 keeps 90-degree creases; larger is closer to 'iso']");
         e = detail::makeNormalDiffusionFlow(std::move(phi), params, true);
     } else if (method == "fourth") {
         e = detail::makeFourthOrderFlow(std::move(phi), params);

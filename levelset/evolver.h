@@ -49,7 +49,7 @@ struct EvolverParams {
     /// voxel (|grad N| dx, about the angle in radians the normal turns across one voxel) at
     /// which diffusion is damped by exp(-1/2). Noise after regularisation sits well below,
     /// a 90-degree crease well above. "aniso" only; must be > 0.
-    double conductance = 0.15;
+    double conductance = 0.1;
     /// Explicit normal-diffusion sub-steps per iteration ("iso", "aniso"), each dt = dx^2/8.
     int normalIterations = 10;
     /// Isotropic sub-steps applied to a copy of the normals before the conductance is

@@ -1,20 +1,26 @@
 // SPDX-License-Identifier: Apache-2.0
 /// Total-curvature flow by the normal-map method (Tasdizen, Whitaker, Burchard & Osher 2002;
 /// DESIGN.md "Level-set smoothing", steps 1-4):
-///   1. N0 = grad phi / |grad phi| on the band;
+///   1. N0 = grad phi / |grad phi| on the inner band (interface voxels and neighbours);
 ///   2. diffuse N on the surface, dN/dt = div(g grad N), keeping |N| = 1. Because phi is a
 ///      signed distance, N is constant along the normal, so the 3D Laplacian of N equals its
 ///      surface Laplacian at the interface: a 7-point scheme on the band is the surface
-///      diffusion. Isotropic: g = 1. Anisotropic: g = exp(-(|grad Nr| dx)^2 / (2 mu^2)) on a
-///      regularised copy Nr of N0 (a few isotropic sub-steps first, Catte et al.), so the
-///      conductance sees creases rather than the noise;
-///   3. refit phi: dphi/dt = |grad phi| (kappa - div N), kappa from OpenVDB's CurvatureStencil;
+///      diffusion (Neumann at the inner band's edge, consistent with that). Isotropic: g = 1.
+///      Anisotropic: g = exp(-(|grad Nr| dx)^2 / (2 mu^2)) on a regularised copy Nr of N0
+///      (a few isotropic sub-steps first, Catte et al.), so the conductance sees creases
+///      rather than the noise;
+///   3. refit phi: dphi/dt = |grad phi| (kappa - div N), with kappa = div N0 by the same
+///      central differences as div N: wherever the processing left the normals alone (a clean
+///      sphere, a kept crease) the force is exactly zero;
 ///   4. the base class renormalises phi and rebuilds the band (LevelSetTracker).
-/// A clean sphere is a fixed point: its normal field's Laplacian is parallel to N, so the
-/// renormalised diffused normals equal N0 and the refit force vanishes up to O(dx^2).
-#include <openvdb/math/Stencils.h>
+/// The inner band is flattened once per iteration into arrays with a 6-neighbour table, so
+/// the diffusion sub-steps are plain array sweeps (cost ~ interface voxels x sub-steps).
+#include <openvdb/tree/LeafManager.h>
 
+#include <array>
 #include <cmath>
+#include <cstdint>
+#include <vector>
 
 #include "levelset/band_update.h"
 #include "levelset/flows.h"
@@ -25,124 +31,170 @@ namespace curvflow::levelset::detail {
 namespace {
 using openvdb::Coord;
 using openvdb::Vec3f;
-using openvdb::Vec3fTree;
-using openvdb::FloatTree;
 
 /// Explicit normal-diffusion sub-step in index units: dt = 1/8 voxel^2 < 1/6 (stability).
 constexpr float kNormalDt = 0.125f;
+/// Inner band (voxels): interface voxels (|phi| < 1) and their neighbours, with a margin.
+constexpr float kInnerBand = 2.5f;
 
-/// Central difference of a band field along axis `a` (index units), one-sided next to the
-/// band's edge and 0 when both neighbours are missing.
-template <class AccT, class T>
-T bandDiff(const AccT& acc, const Coord& ijk, int a, const T& centre) {
-    Coord qp = ijk, qm = ijk;
-    qp[a] += 1;
-    qm[a] -= 1;
-    T vp, vm;
-    const bool hp = acc.probeValue(qp, vp), hm = acc.probeValue(qm, vm);
-    if (hp && hm) return (vp - vm) * 0.5f;
-    if (hp) return vp - centre;
-    if (hm) return centre - vm;
-    return T(0);
+/// The inner band as arrays: voxel i at ijk[i], neighbours nb[i][2a] (-a) and nb[i][2a+1]
+/// (+a), -1 where the neighbour is outside the inner band. Indices follow leaf order.
+struct InnerBand {
+    std::vector<Coord> ijk;
+    std::vector<std::array<std::int32_t, 6>> nb;
+
+    void build(const openvdb::FloatGrid& phi, bool threaded) {
+        const float limit = kInnerBand * float(phi.voxelSize()[0]);
+        openvdb::Int32Tree index(phi.tree(), -1, openvdb::TopologyCopy());
+        openvdb::tree::LeafManager<openvdb::Int32Tree> leafs(index);
+        std::vector<std::size_t> offset(leafs.leafCount() + 1, 0);
+        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
+            const auto* src = phi.tree().probeConstLeaf(leafs.leaf(n).origin());
+            std::size_t c = 0;
+            for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
+                if (src && std::abs(src->getValue(it.pos())) < limit) ++c;
+            }
+            offset[n + 1] = c;
+        });
+        for (std::size_t n = 0; n < leafs.leafCount(); ++n) offset[n + 1] += offset[n];
+        ijk.resize(offset.back());
+        nb.resize(offset.back());
+        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
+            const auto* src = phi.tree().probeConstLeaf(leafs.leaf(n).origin());
+            std::size_t i = offset[n];
+            for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
+                if (src && std::abs(src->getValue(it.pos())) < limit) {
+                    ijk[i] = it.getCoord();
+                    it.setValue(std::int32_t(i++));
+                } else {
+                    it.setValueOff();
+                }
+            }
+        });
+        forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+            openvdb::tree::ValueAccessor<const openvdb::Int32Tree> acc(index);
+            for (std::size_t i = b; i < e; ++i) {
+                for (int a = 0; a < 3; ++a) {
+                    for (int s = 0; s < 2; ++s) {
+                        Coord q = ijk[i];
+                        q[a] += s ? 1 : -1;
+                        std::int32_t j;
+                        nb[i][2 * a + s] = acc.probeValue(q, j) ? j : -1;
+                    }
+                }
+            }
+        });
+    }
+
+    std::size_t size() const { return ijk.size(); }
+
+    /// Run body(begin, end) over blocks of voxel indices.
+    template <class BodyT>
+    void forEachBlock(bool threaded, const BodyT& body) const {
+        const std::size_t n = ijk.size(), block = 2048;
+        forEachLeaf((n + block - 1) / block, threaded, [&](std::size_t k) {
+            body(k * block, std::min(n, (k + 1) * block));
+        });
+    }
+
+    /// Central difference of field `f` at voxel i along axis a (index units), one-sided at
+    /// the inner band's edge, 0 when both neighbours are missing.
+    template <class T>
+    T diff(const std::vector<T>& f, std::size_t i, int a) const {
+        const std::int32_t m = nb[i][2 * a], p = nb[i][2 * a + 1];
+        if (m >= 0 && p >= 0) return (f[p] - f[m]) * 0.5f;
+        if (p >= 0) return f[p] - f[i];
+        if (m >= 0) return f[i] - f[m];
+        return T(0);
+    }
+};
+
+/// Central-difference gradient of phi (index units) at ijk, one-sided next to the band's edge.
+template <class AccT>
+openvdb::Vec3d phiGradient(const AccT& acc, const Coord& ijk) {
+    openvdb::Vec3d g;
+    const double c = acc.getValue(ijk);
+    for (int a = 0; a < 3; ++a) {
+        Coord qp = ijk, qm = ijk;
+        qp[a] += 1;
+        qm[a] -= 1;
+        float vp, vm;
+        const bool hp = acc.probeValue(qp, vp), hm = acc.probeValue(qm, vm);
+        g[a] = hp && hm ? 0.5 * (double(vp) - vm) : hp ? vp - c : hm ? c - vm : 0.0;
+    }
+    return g;
 }
 
-/// Band within which the normals are processed (voxels): interface voxels (|phi| < 1) and
-/// their neighbours, with a margin.
-constexpr double kInnerBand = 2.5;
-
-/// Deactivate the voxels of `normals` beyond the inner band.
-void restrictToInnerBand(const openvdb::FloatGrid& phi, Vec3fTree& normals, bool threaded) {
-    const float limit = float(kInnerBand * phi.voxelSize()[0]);
-    openvdb::tree::LeafManager<Vec3fTree> leafs(normals);
-    forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-        auto& leaf = leafs.leaf(n);
-        const auto* src = phi.tree().probeConstLeaf(leaf.origin());
-        if (!src) return;
-        for (auto it = leaf.beginValueOn(); it; ++it) {
-            if (!(std::abs(src->getValue(it.pos())) < limit)) it.setValueOff();
-        }
-    });
-}
-
-/// N0 = grad phi / |grad phi| at every band voxel.
-void computeNormals(const openvdb::FloatGrid& phi, Vec3fTree& normals, bool threaded) {
-    openvdb::tree::LeafManager<Vec3fTree> leafs(normals);
-    forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-        openvdb::tree::ValueAccessor<const FloatTree> acc(phi.tree());
-        for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
-            const Coord ijk = it.getCoord();
-            const float c = acc.getValue(ijk);
-            Vec3f g(bandDiff(acc, ijk, 0, c), bandDiff(acc, ijk, 1, c), bandDiff(acc, ijk, 2, c));
-            const float len = g.length();
-            it.setValue(len > 0.f && std::isfinite(len) ? g / len : Vec3f(0.f));
+/// N0 = grad phi / |grad phi|, and |grad phi| (world units), on the inner band.
+void computeNormals(const openvdb::FloatGrid& phi, const InnerBand& band, bool threaded,
+                    std::vector<Vec3f>& normals, std::vector<float>& normGrad) {
+    normals.resize(band.size());
+    normGrad.resize(band.size());
+    const double invDx = 1.0 / phi.voxelSize()[0];
+    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(phi.tree());
+        for (std::size_t i = b; i < e; ++i) {
+            const openvdb::Vec3d g = phiGradient(acc, band.ijk[i]);
+            const double len = g.length();
+            const bool ok = len > 0.0 && std::isfinite(len);
+            normals[i] = ok ? Vec3f(g / len) : Vec3f(0.f);
+            normGrad[i] = ok ? float(len * invDx) : 0.f;
         }
     });
 }
 
 /// `iterations` explicit sub-steps of dN/dt = div(g grad N), renormalising N to unit length.
-/// g == nullptr: conductance 1. Face conductance: mean of the two voxels' g. Neumann at the
-/// band's edge (a missing neighbour contributes no flux).
-void diffuseNormals(Vec3fTree& normals, const FloatTree* g, int iterations, bool threaded) {
-    openvdb::tree::LeafManager<Vec3fTree> leafs(normals, 1);
+/// g empty: conductance 1. Face conductance: mean of the two voxels' g.
+void diffuseNormals(const InnerBand& band, const std::vector<float>& g, int iterations,
+                    bool threaded, std::vector<Vec3f>& normals) {
+    std::vector<Vec3f> next(normals.size());
+    const bool iso = g.empty();
     for (int iter = 0; iter < iterations; ++iter) {
-        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-            openvdb::tree::ValueAccessor<const Vec3fTree> acc(normals);
-            std::unique_ptr<openvdb::tree::ValueAccessor<const FloatTree>> gacc;
-            if (g) gacc = std::make_unique<openvdb::tree::ValueAccessor<const FloatTree>>(*g);
-            auto& out = leafs.getBuffer(n, 1);
-            for (auto it = leafs.leaf(n).cbeginValueOn(); it; ++it) {
-                const Coord ijk = it.getCoord();
-                const Vec3f nc = *it;
-                const float gc = gacc ? gacc->getValue(ijk) : 1.f;
+        band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t i = b; i < e; ++i) {
+                const Vec3f nc = normals[i];
                 Vec3f flux(0.f);
-                for (int a = 0; a < 3; ++a) {
-                    for (int s = -1; s <= 1; s += 2) {
-                        Coord q = ijk;
-                        q[a] += s;
-                        Vec3f nq;
-                        if (!acc.probeValue(q, nq)) continue;
-                        const float gf = gacc ? 0.5f * (gc + gacc->getValue(q)) : 1.f;
-                        flux += gf * (nq - nc);
-                    }
+                for (int f = 0; f < 6; ++f) {
+                    const std::int32_t j = band.nb[i][f];
+                    if (j < 0) continue;
+                    const float gf = iso ? 1.f : 0.5f * (g[i] + g[j]);
+                    flux += gf * (normals[j] - nc);
                 }
                 const Vec3f nn = nc + kNormalDt * flux;
                 const float len = nn.length();
-                out.setValue(it.pos(), len > 0.f ? nn / len : nc);
+                next[i] = len > 0.f ? nn / len : nc;
             }
         });
-        leafs.swapLeafBuffer(1);
+        normals.swap(next);
     }
 }
 
 /// Perona-Malik conductance on the normals' variation per voxel, v^2 = sum_a |dN/da|^2
 /// (index units, so v is about the angle the normal turns per voxel): g = exp(-v^2/(2 mu^2)).
-void conductance(const Vec3fTree& normals, double mu, FloatTree& g, bool threaded) {
-    openvdb::tree::LeafManager<FloatTree> leafs(g);
-    const float inv2mu2 = static_cast<float>(1.0 / (2.0 * mu * mu));
-    forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-        openvdb::tree::ValueAccessor<const Vec3fTree> acc(normals);
-        for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
-            const Coord ijk = it.getCoord();
-            const Vec3f c = acc.getValue(ijk);
+std::vector<float> conductance(const InnerBand& band, const std::vector<Vec3f>& normals,
+                               double mu, bool threaded) {
+    std::vector<float> g(band.size());
+    const float inv2mu2 = float(1.0 / (2.0 * mu * mu));
+    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+        for (std::size_t i = b; i < e; ++i) {
             float v2 = 0.f;
-            for (int a = 0; a < 3; ++a) v2 += bandDiff(acc, ijk, a, c).lengthSqr();
-            it.setValue(std::exp(-v2 * inv2mu2));
+            for (int a = 0; a < 3; ++a) v2 += band.diff(normals, i, a).lengthSqr();
+            g[i] = std::exp(-v2 * inv2mu2);
         }
     });
+    return g;
 }
 
-/// div N (1/world units) by central differences (one-sided at the band's edge).
-void divergence(const Vec3fTree& normals, double dx, FloatTree& div, bool threaded) {
-    openvdb::tree::LeafManager<FloatTree> leafs(div);
-    const float invDx = static_cast<float>(1.0 / dx);
-    forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-        openvdb::tree::ValueAccessor<const Vec3fTree> acc(normals);
-        for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
-            const Coord ijk = it.getCoord();
-            const Vec3f c = acc.getValue(ijk);
+/// div N (1/world units) by central differences.
+void divergence(const InnerBand& band, const std::vector<Vec3f>& normals, double dx,
+                bool threaded, std::vector<float>& div) {
+    div.resize(band.size());
+    const float invDx = float(1.0 / dx);
+    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+        for (std::size_t i = b; i < e; ++i) {
             float d = 0.f;
-            for (int a = 0; a < 3; ++a) d += bandDiff(acc, ijk, a, c)[a];
-            it.setValue(d * invDx);
+            for (int a = 0; a < 3; ++a) d += band.diff(normals, i, a)[a];
+            div[i] = d * invDx;
         }
     });
 }
@@ -157,65 +209,61 @@ public:
         const double dx = mGrid->voxelSize()[0];
         return dx * dx / 6.0;
     }
-    /// Normals (radius 1), then their divergence (radius 1); diffusion is Neumann at the edge.
+    /// Normals (radius 1), then their divergence (radius 1).
     int requiredHalfWidthVoxels() const override { return levelset::requiredHalfWidthVoxels(2); }
 
 protected:
     bool advance(double dt, double& rms, double& maxChange) override {
-        const openvdb::FloatGrid& phi = *mGrid;
+        openvdb::FloatGrid& phi = *mGrid;
         const bool threaded = mParams.threaded;
         const double dx = phi.voxelSize()[0];
 
-        // 1. Normals from phi, on the inner band |phi| < kInnerBand dx: the refit needs them
-        // only at interface voxels and their neighbours; beyond, Neumann (N is constant
-        // along the normal of a signed distance).
-        Vec3fTree normals(phi.tree(), Vec3f(0.f), openvdb::TopologyCopy());
-        restrictToInnerBand(phi, normals, threaded);
-        computeNormals(phi, normals, threaded);
-        Vec3fTree normals0(normals);
+        // 1. Normals from phi on the inner band.
+        InnerBand band;
+        band.build(phi, threaded);
+        std::vector<Vec3f> n0, normals;
+        std::vector<float> normGrad, divTarget, divNow, g;
+        computeNormals(phi, band, threaded, n0, normGrad);
+        normals = n0;
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy).
-        std::unique_ptr<FloatTree> g;
         if (mAnisotropic) {
-            Vec3fTree regularised(normals);
-            diffuseNormals(regularised, nullptr, mParams.regularizationIterations, threaded);
-            g = std::make_unique<FloatTree>(normals, 1.f, openvdb::TopologyCopy());
-            conductance(regularised, mParams.conductance, *g, threaded);
+            std::vector<Vec3f> regularised = n0;
+            diffuseNormals(band, {}, mParams.regularizationIterations, threaded, regularised);
+            g = conductance(band, regularised, mParams.conductance, threaded);
         }
-        diffuseNormals(normals, g.get(), mParams.normalIterations, threaded);
+        diffuseNormals(band, g, mParams.normalIterations, threaded, normals);
 
-        // 3. Refit phi to the processed normals: dphi/dt = |grad phi| (kappa - div N), with
-        // kappa = div N0 by the same central differences as div N, so that wherever the
-        // processing left the normals alone (a clean sphere, a kept crease) the force is
-        // exactly zero rather than the difference of two discretisations.
-        FloatTree divTarget(normals, 0.f, openvdb::TopologyCopy());
-        divergence(normals, dx, divTarget, threaded);
-        FloatTree divNow(normals, 0.f, openvdb::TopologyCopy());
-        struct State {
-            openvdb::tree::ValueAccessor<const FloatTree> target, now;
-            openvdb::tree::ValueAccessor<const FloatTree> phi;
-        };
+        // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
+        divergence(band, normals, dx, threaded, divTarget);
+        std::vector<float> increment(band.size());
         double sumSq = 0.0;
         maxChange = 0.0;
         bool finite = true;
-        const double invDx = 1.0 / dx;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
-            if (r > 0) computeNormals(phi, normals0, threaded);
-            divergence(normals0, dx, divNow, threaded);
-            const ChangeSums c = updateBand(
-                *mGrid, threaded,
-                [&] { return State{{divTarget}, {divNow}, {phi.tree()}}; },
-                [dt, invDx](State& st, const Coord& ijk, float v) {
-                    float now, target;
-                    if (!st.now.probeValue(ijk, now)) return 0.0;  // outer band: tracker's job
-                    target = st.target.getValue(ijk);
-                    double g2 = 0.0;
-                    for (int a = 0; a < 3; ++a) {
-                        const double d = bandDiff(st.phi, ijk, a, v) * invDx;
-                        g2 += d * d;
-                    }
-                    return dt * std::sqrt(g2) * (double(now) - double(target));
-                });
+            if (r > 0) computeNormals(phi, band, threaded, n0, normGrad);
+            divergence(band, n0, dx, threaded, divNow);
+            band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+                for (std::size_t i = b; i < e; ++i) {
+                    increment[i] = float(dt * double(normGrad[i]) *
+                                         (double(divNow[i]) - double(divTarget[i])));
+                }
+            });
+            // Apply (serially: cheap, and the sums are then in a fixed order).
+            openvdb::tree::ValueAccessor<openvdb::FloatTree> acc(phi.tree());
+            ChangeSums c;
+            for (std::size_t i = 0; i < band.size(); ++i) {
+                const float p = acc.getValue(band.ijk[i]);
+                const float q = p + increment[i];
+                acc.setValueOnly(band.ijk[i], q);
+                if (!std::isfinite(q)) { c.finite = false; continue; }
+                if (std::abs(p) < dx) {
+                    const double dv = increment[i] / dx;
+                    c.sumSq += dv * dv;
+                    c.maxAbs = std::max(c.maxAbs, std::abs(dv));
+                    ++c.count;
+                }
+            }
             sumSq += c.rms() * c.rms();
             maxChange = std::max(maxChange, c.maxAbs);
             finite = c.finite;
