@@ -1,6 +1,9 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "curvature/measure.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <cmath>
 
 #include "curvature/util/error.h"
@@ -245,6 +248,27 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
             putVec(v + componentOffset(Measure::Dir2), d2);
         }
     }
+    return out;
+}
+
+std::vector<MeasureValues> measureAtPoints(const openvdb::FloatGrid& grid, const FilterSet& filters,
+                                           const MeasureSet& set, Inside inside,
+                                           const std::vector<Eigen::Vector3d>& pointsWorld,
+                                           const Eigen::Vector3d& view,
+                                           const EvaluateOptions& options) {
+    std::vector<MeasureValues> out(pointsWorld.size());
+    { Probe check(grid, filters); }  // throw here, on the calling thread, if unusable
+    const Need need = set.maxNeed();
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, pointsWorld.size(), 2048),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+        Probe probe(grid, filters);
+        probe.visit([&](auto& p) {
+            p.setGradientThreshold(options.gradientThreshold);
+            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                out[i] = evaluate(p.atWorld(pointsWorld[i], need), set, inside, view, options);
+            }
+        });
+    });
     return out;
 }
 

@@ -121,6 +121,15 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
                        const Eigen::Vector3d& view = Eigen::Vector3d(0, 0, 1),
                        const EvaluateOptions& options = {});
 
+/// @brief Probe and evaluate at many world points, in parallel (TBB; one probe per task), the
+/// results in the order of the points. Gradient threshold of options applies to probe and
+/// evaluate alike. @throw ConfigError as Probe's constructor
+std::vector<MeasureValues> measureAtPoints(const openvdb::FloatGrid& grid, const FilterSet& filters,
+                                           const MeasureSet& set, Inside inside,
+                                           const std::vector<Eigen::Vector3d>& pointsWorld,
+                                           const Eigen::Vector3d& view = Eigen::Vector3d(0, 0, 1),
+                                           const EvaluateOptions& options = {});
+
 /// @brief Parse "lower" / "higher". @throw ConfigError
 Inside parseInside(std::string_view s);
 std::string_view name(Inside inside);

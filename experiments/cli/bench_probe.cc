@@ -1,13 +1,299 @@
 // SPDX-License-Identifier: Apache-2.0
-// PLACEHOLDER: replaced by the issue that builds it.
+/// @file experiments/cli/bench_probe.cc
+/// @brief `curvflow bench probe`: nanoseconds per curvature probe for each named filter set,
+/// on 1 and 2 threads, on Marschner–Lobb 41^3 and 161^3 and on a VDB narrow band, with
+/// `teem-gprobe` timed on the same NRRD and the same points in the same run (net of its process
+/// start and volume load: the time for N points minus the time for 1 point). Also counts the
+/// multiply-adds per probe (the arithmetic limit).
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "curvature/fields.h"
+#include "curvature/kernel.h"
+#include "curvature/measure.h"
+#include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
+#include "curvature/util/timer.h"
+#include "curvature/volume_io.h"
 #include "experiments/cli/commands.h"
 
 namespace curvflow::experiments {
 
-Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& /*global*/) {
-    CLI::App* app = parent.add_subcommand("probe", "(not built yet)");
-    return {app, []() -> int { throw ConfigError("probe is not built yet"); }};
+namespace fs = std::filesystem;
+using namespace curvflow::curvature;
+
+namespace {
+
+/// Multiply-adds of one Need::Hessian probe (probe.cc's count): Horner weights for the three
+/// filters on three axes, the z -> y -> x contractions, the chain rule; then k1 from G.
+long multiplyAdds(const FilterSet& fs, bool pureScale) {
+    const long S = fs.support();
+    const long weights = 3 * (static_cast<long>(fs.value.degree()) + fs.d1.degree() + fs.d2.degree()) * S;
+    const long contraction = 3 * S * S * S + 6 * S * S + 10 * S;
+    const long chain = pureScale ? 9 : 3 * 3 + 2 * 27;  // g = J^T g_i; H = J^T H_i J
+    const long curvature = 60;  // n, P, P H P (exploiting symmetry), trace, norm, root
+    return weights + contraction + chain + curvature;
+}
+
+double cpuGHz() {
+    std::ifstream in("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(in, line)) {
+        if (line.rfind("cpu MHz", 0) == 0) {
+            const std::size_t c = line.find(':');
+            if (c != std::string::npos) return std::stod(line.substr(c + 1)) / 1000.0;
+        }
+    }
+    return 0.0;
+}
+
+struct Volume {
+    std::string name;
+    openvdb::FloatGrid::Ptr grid;
+    fs::path nrrd;  // the dense NRRD Teem reads (the same samples)
+    std::vector<Eigen::Vector3d> points;
+};
+
+/// Time `seconds(n points)` for the teem-gprobe command; -1 when it fails.
+double runTimed(const std::string& cmd) {
+    WallTimer t;
+    const int rc = std::system(cmd.c_str());
+    const double s = t.seconds();
+    return rc == 0 ? s : -1.0;
+}
+
+}  // namespace
+
+Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
+    CLI::App* app = parent.add_subcommand(
+        "probe", "ns per curvature probe per filter set (1 and 2 threads) against teem-gprobe");
+    struct Options {
+        std::string sets;
+        std::size_t points = 200000;
+        int repeats = 3;
+        std::string out = "out/bench-probe";
+        bool noTeem = false;
+        std::string teem = "teem-gprobe";
+        std::string measures = "k1";
+    };
+    auto opt = std::make_shared<Options>();
+    app->add_option("--sets", opt->sets, "comma-separated filter sets (default: every named set)");
+    app->add_option("--points,-n", opt->points, "random points per volume")->check(CLI::PositiveNumber);
+    app->add_option("--repeats", opt->repeats, "timed repetitions (best is kept)")
+        ->check(CLI::PositiveNumber);
+    app->add_option("--measures", opt->measures, "measures per probe (Teem: the first, as -q)");
+    app->add_option("--out,-o", opt->out, "output folder (results.csv, manifest.json)");
+    app->add_flag("--no-teem", opt->noTeem, "do not time teem-gprobe");
+    app->add_option("--teem", opt->teem, "teem-gprobe executable");
+
+    return {app, [app, opt, &global]() -> int {
+        const fs::path dir(opt->out);
+        makeOutputDir(dir);
+        Manifest manifest("bench probe", global);
+        manifest.recordOptions(*app);
+        std::vector<std::string> sets;
+        if (opt->sets.empty()) {
+            sets = namedFilterSets();
+        } else {
+            std::stringstream ss(opt->sets);
+            for (std::string s; std::getline(ss, s, ',');) {
+                if (!s.empty()) sets.push_back(s);
+            }
+        }
+        const MeasureSet measures = MeasureSet::parse(opt->measures);
+        const std::string teemItem = [&] {
+            const Measure m = measures.askedList().front();
+            switch (m) {
+                case Measure::K1: return std::string("k1");
+                case Measure::K2: return std::string("k2");
+                case Measure::Mean: return std::string("mc");
+                case Measure::Gauss: return std::string("gc");
+                case Measure::Total: return std::string("tc");
+                case Measure::Value: return std::string("v");
+                case Measure::Gradient: return std::string("gv");
+                case Measure::Hessian: return std::string("h");
+                default: return std::string("k1");
+            }
+        }();
+        const bool teem = !opt->noTeem && std::system(("command -v '" + opt->teem +
+                                                        "' > /dev/null 2>&1").c_str()) == 0;
+        if (!opt->noTeem && !teem) {
+            std::fprintf(stderr, "bench probe: %s not found; timing curvflow only\n",
+                         opt->teem.c_str());
+        }
+
+        // volumes: ML 41^3 and 161^3 (dense), a torus narrow band (VDB) with its dense twin
+        std::vector<Volume> volumes;
+        manifest.phase("setup", [&] {
+            std::mt19937 rng(1234);
+            auto interior = [&](const openvdb::FloatGrid& g, int n) {
+                std::vector<Eigen::Vector3d> pts(opt->points);
+                std::uniform_real_distribution<double> u(5.0, n - 6.0);
+                for (auto& p : pts) {
+                    const openvdb::Vec3d w = g.transform().indexToWorld(openvdb::Vec3d(u(rng), u(rng), u(rng)));
+                    p = Eigen::Vector3d(w[0], w[1], w[2]);
+                }
+                return pts;
+            };
+            for (int n : {41, 161}) {
+                Volume v;
+                v.name = "ml" + std::to_string(n);
+                v.grid = sampleFieldOnBox(MarschnerLobb(), n, Eigen::Vector3d::Constant(-1),
+                                          Eigen::Vector3d::Constant(1));
+                v.points = interior(*v.grid, n);
+                volumes.push_back(std::move(v));
+            }
+            // torus SDF R = 0.5, r = 0.25 on [-1,1]^3 at 161^3 as a 4-voxel narrow band; points
+            // on the surface +- 1 voxel (where a renderer or a flow probes)
+            const TorusSdf torus(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ(), 0.5, 0.25);
+            const double h = 2.0 / 160;
+            SampleOptions band;
+            band.bandWidth = 4 * h + 1e-9;
+            Volume v;
+            v.name = "torus161-band";
+            v.grid = sampleFieldOnBox(torus, 161, Eigen::Vector3d::Constant(-1),
+                                      Eigen::Vector3d::Constant(1), band);
+            std::uniform_real_distribution<double> ang(0, 2 * M_PI), off(-h, h);
+            v.points.resize(opt->points);
+            for (auto& p : v.points) {
+                const double a = ang(rng), b = ang(rng), s = 0.25 + off(rng);
+                p = Eigen::Vector3d((0.5 + s * std::cos(b)) * std::cos(a),
+                                    (0.5 + s * std::cos(b)) * std::sin(a), s * std::sin(b));
+            }
+            volumes.push_back(std::move(v));
+            if (teem) {
+                for (Volume& vol : volumes) {
+                    vol.nrrd = dir / (vol.name + ".nrrd");
+                    if (vol.grid->getGridClass() == openvdb::GRID_LEVEL_SET) {
+                        // Teem needs a dense volume: the same SDF, all 161^3 samples
+                        const openvdb::FloatGrid::Ptr dense = sampleFieldOnBox(
+                            torus, 161, Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1));
+                        writeNrrd(vol.nrrd, *dense);
+                    } else {
+                        writeNrrd(vol.nrrd, *vol.grid);
+                    }
+                    std::vector<double> flat;
+                    flat.reserve(3 * vol.points.size());
+                    for (const auto& p : vol.points) flat.insert(flat.end(), {p[0], p[1], p[2]});
+                    NrrdWriteOptions dbl;
+                    dbl.type = "double";
+                    writeNrrdArray(dir / (vol.name + "-points.nrrd"), flat, {3, vol.points.size()}, dbl);
+                    writeNrrdArray(dir / (vol.name + "-point1.nrrd"),
+                                   std::vector<double>(flat.begin(), flat.begin() + 3), {3, 1}, dbl);
+                }
+            }
+        });
+
+        const double ghz = cpuGHz();
+        std::string csv = "volume,set,support,multiply_adds,threads,ns_per_probe,teem_ns_per_probe,"
+                          "speedup_per_thread,madds_per_ns\n";
+        std::printf("%-14s %-14s %2s %6s | %9s %9s | %9s | %7s %7s\n", "volume", "set", "S",
+                    "madds", "ns 1 thr", "ns 2 thr", "teem ns", "x teem", "x(2thr)");
+        nlohmann::json rows = nlohmann::json::array();
+        for (const Volume& vol : volumes) {
+            for (const std::string& setName : sets) {
+                const FilterSet fs = FilterSet::fromSpec(setName);
+                const bool pureScale = true;  // boxTransform: diagonal
+                const long madds = multiplyAdds(fs, pureScale);
+                double ns[2] = {0, 0};
+                for (int t = 0; t < 2; ++t) {
+                    const int threads = t + 1;
+                    tbb::task_arena arena(threads);
+                    double best = 1e300;
+                    for (int r = 0; r < opt->repeats; ++r) {
+                        WallTimer timer;
+                        std::size_t sink = 0;
+                        arena.execute([&] {
+                            const auto res = measureAtPoints(*vol.grid, fs, measures, Inside::Higher,
+                                                             vol.points);
+                            sink += res.size();
+                        });
+                        best = std::min(best, timer.seconds());
+                        if (sink != vol.points.size()) throw NumericalError("lost probes");
+                    }
+                    ns[t] = 1e9 * best / vol.points.size();
+                    manifest.addPhaseSeconds("curvflow_probe", best * opt->repeats);
+                }
+                // Teem: N points minus 1 point (process start, volume load, kernel setup)
+                double teemNs = -1;
+                std::string teemSpec;
+                if (teem) {
+                    const std::string k00 = teemKernelSpec(fs.value), k11 = teemKernelSpec(fs.d1),
+                                      k22 = teemKernelSpec(fs.d2);
+                    if (!k00.empty() && !k11.empty() && !k22.empty()) {
+                        teemSpec = k00 + "/" + k11 + "/" + k22;
+                        auto cmd = [&](const std::string& pts) {
+                            return "'" + opt->teem + "' -i '" + vol.nrrd.string() + "' -k scalar -q " +
+                                   teemItem + " -k00 '" + k00 + "' -k11 '" + k11 + "' -k22 '" + k22 +
+                                   "' -pi '" + (dir / pts).string() + "' -t double -v 0 -o '" +
+                                   (dir / "teem-out.nrrd").string() + "' > /dev/null 2>&1";
+                        };
+                        double bestN = 1e300, best1 = 1e300;
+                        for (int r = 0; r < std::max(2, opt->repeats - 1); ++r) {
+                            const double t1 = runTimed(cmd(vol.name + "-point1.nrrd"));
+                            const double tN = runTimed(cmd(vol.name + "-points.nrrd"));
+                            if (t1 < 0 || tN < 0) {
+                                bestN = -1;
+                                break;
+                            }
+                            best1 = std::min(best1, t1);
+                            bestN = std::min(bestN, tN);
+                        }
+                        if (bestN > 0) teemNs = 1e9 * (bestN - best1) / (vol.points.size() - 1);
+                        manifest.addPhaseSeconds("teem_gprobe", bestN > 0 ? bestN + best1 : 0);
+                    }
+                }
+                const double speedup = teemNs > 0 ? teemNs / ns[0] : 0.0;
+                const double speedup2 = teemNs > 0 ? teemNs / (2.0 * ns[1]) : 0.0;
+                std::printf("%-14s %-14s %2d %6ld | %9.1f %9.1f | %9.1f | %7.2f %7.2f\n",
+                            vol.name.c_str(), setName.c_str(), fs.support(), madds, ns[0], ns[1],
+                            teemNs, speedup, speedup2);
+                std::fflush(stdout);
+                for (int t = 0; t < 2; ++t) {
+                    char line[512];
+                    std::snprintf(line, sizeof line, "%s,%s,%d,%ld,%d,%.2f,%.2f,%.3f,%.3f\n",
+                                  vol.name.c_str(), setName.c_str(), fs.support(), madds, t + 1,
+                                  ns[t], teemNs, teemNs > 0 ? teemNs / ((t + 1) * ns[t]) : 0.0,
+                                  madds / ((t + 1) * ns[t]));
+                    csv += line;
+                }
+                rows.push_back({{"volume", vol.name},
+                                {"set", setName},
+                                {"spec", fs.spec()},
+                                {"teem_kernels", teemSpec},
+                                {"support", fs.support()},
+                                {"multiply_adds_per_probe", madds},
+                                {"ns_per_probe_1_thread", ns[0]},
+                                {"ns_per_probe_2_threads", ns[1]},
+                                {"teem_ns_per_probe", teemNs},
+                                {"speedup_per_thread_1", speedup},
+                                {"speedup_per_thread_2", speedup2},
+                                {"multiply_adds_per_ns_1_thread", madds / ns[0]}});
+            }
+        }
+        writeFileAtomically(dir / "results.csv", csv);
+        manifest.addOutput(dir / "results.csv");
+        manifest.results()["rows"] = rows;
+        manifest.results()["points"] = opt->points;
+        manifest.results()["cpu_ghz"] = ghz;
+        manifest.results()["teem_item"] = teemItem;
+        manifest.results()["note"] =
+            "ns per probe: best of repeats; teem net of process start and load (N points minus 1 "
+            "point); speedup_per_thread_2 = teem / (2 x ns at 2 threads)";
+        manifest.setStatus("ok");
+        manifest.write(dir);
+        if (ghz > 0) {
+            std::printf("cpu %.2f GHz: scalar FMA limit ~%.1f madds/ns per core (2 FMA/cycle), "
+                        "AVX2 ~%.1f\n", ghz, 2 * ghz, 8 * ghz);
+        }
+        return kExitOk;
+    }};
 }
 
 }  // namespace curvflow::experiments
