@@ -260,12 +260,23 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     }
     out.value = f;
     // chain rule to world: g_w = J^T g_i, H_w = J^T H_i J  (J = d(index)/d(world))
-    const Eigen::Vector3d gi(fx, fy, fz);
-    out.gradient.noalias() = mJ.transpose() * gi;
-    if (need == Need::Hessian) {
-        Eigen::Matrix3d Hi;
-        Hi << fxx, fxy, fxz, fxy, fyy, fyz, fxz, fyz, fzz;
-        out.hessian.noalias() = mJ.transpose() * Hi * mJ;
+    if (mJ(0, 1) == 0.0 && mJ(0, 2) == 0.0 && mJ(1, 0) == 0.0 && mJ(1, 2) == 0.0 &&
+        mJ(2, 0) == 0.0 && mJ(2, 1) == 0.0) {
+        // axis-aligned voxels (scale maps, the common case): J diagonal, 9 + 6 multiplies
+        const double jx = mJ(0, 0), jy = mJ(1, 1), jz = mJ(2, 2);
+        out.gradient = Eigen::Vector3d(jx * fx, jy * fy, jz * fz);
+        if (need == Need::Hessian) {
+            const double hxy = jx * jy * fxy, hxz = jx * jz * fxz, hyz = jy * jz * fyz;
+            out.hessian << jx * jx * fxx, hxy, hxz, hxy, jy * jy * fyy, hyz, hxz, hyz, jz * jz * fzz;
+        }
+    } else {
+        const Eigen::Vector3d gi(fx, fy, fz);
+        out.gradient.noalias() = mJ.transpose() * gi;
+        if (need == Need::Hessian) {
+            Eigen::Matrix3d Hi;
+            Hi << fxx, fxy, fxz, fxy, fyy, fyz, fxz, fyz, fzz;
+            out.hessian.noalias() = mJ.transpose() * Hi * mJ;
+        }
     }
     if (!(out.gradient.squaredNorm() > mGradientThreshold * mGradientThreshold)) {
         out.flags |= kSmallGradient;

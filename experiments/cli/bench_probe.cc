@@ -17,6 +17,7 @@
 #include "curvature/fields.h"
 #include "curvature/kernel.h"
 #include "curvature/measure.h"
+#include "curvature/probe_batch.h"
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "curvature/util/timer.h"
@@ -202,20 +203,19 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                 const bool pureScale = true;  // boxTransform: diagonal
                 const long madds = multiplyAdds(fs, pureScale);
                 double ns[2] = {0, 0};
+                std::vector<double> table(static_cast<std::size_t>(tableColumns(measures)) *
+                                          vol.points.size());
                 for (int t = 0; t < 2; ++t) {
                     const int threads = t + 1;
                     tbb::task_arena arena(threads);
                     double best = 1e300;
-                    for (int r = 0; r < opt->repeats; ++r) {
+                    for (int r = 0; r <= opt->repeats; ++r) {  // r = 0 warms caches and pages
                         WallTimer timer;
-                        std::size_t sink = 0;
                         arena.execute([&] {
-                            const auto res = measureAtPoints(*vol.grid, fs, measures, Inside::Higher,
-                                                             vol.points);
-                            sink += res.size();
+                            measureTable(*vol.grid, fs, measures, Inside::Higher, vol.points.data(),
+                                         vol.points.size(), table.data());
                         });
-                        best = std::min(best, timer.seconds());
-                        if (sink != vol.points.size()) throw NumericalError("lost probes");
+                        if (r > 0) best = std::min(best, timer.seconds());
                     }
                     ns[t] = 1e9 * best / vol.points.size();
                     manifest.addPhaseSeconds("curvflow_probe", best * opt->repeats);

@@ -21,6 +21,7 @@
 #include <sstream>
 
 #include "curvature/measure.h"
+#include "curvature/probe_batch.h"
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "curvature/volume_io.h"
@@ -181,35 +182,32 @@ Command addProbeCommand(CLI::App& parent, const GlobalOptions& global) {
 
         EvaluateOptions evalOpt;
         evalOpt.gradientThreshold = opt->gradientThreshold;
+        const std::size_t M = static_cast<std::size_t>(tableColumns(set));  // measures + flags
+        std::vector<double> table(M * points.size());
         WallTimer probeTimer;
-        const std::vector<MeasureValues> values = manifest.phase("probe", [&] {
-            return measureAtPoints(*grid, filters, set, inside, points, view, evalOpt);
+        manifest.phase("probe", [&] {
+            measureTable(*grid, filters, set, inside, points.data(), points.size(), table.data(),
+                         view, evalOpt);
         });
         const double probeSeconds = probeTimer.seconds();
 
         // columns: x,y,z, the asked measures' components, flags
         std::vector<std::string> columns = {"x", "y", "z"};
-        for (Measure m : set.askedList()) {
-            for (const std::string& c : columnNames(m)) columns.push_back(c);
-        }
-        columns.push_back("flags");
+        for (const std::string& c : tableColumnNames(set)) columns.push_back(c);
         std::size_t outside = 0, small = 0;
-        for (const MeasureValues& v : values) {
-            outside += (v.flags & kOutsideBand) != 0;
-            small += (v.flags & kSmallGradient) != 0;
+        for (std::size_t i = 0; i < points.size(); ++i) {
+            const auto flags = static_cast<std::uint32_t>(table[i * M + M - 1]);
+            outside += (flags & kOutsideBand) != 0;
+            small += (flags & kSmallGradient) != 0;
         }
         manifest.phase("write", [&] {
             const std::size_t C = columns.size();
             if (nrrdOut) {
-                std::vector<double> table;
-                table.reserve(C * points.size());
+                std::vector<double> rows;
+                rows.reserve(C * points.size());
                 for (std::size_t i = 0; i < points.size(); ++i) {
-                    for (int a = 0; a < 3; ++a) table.push_back(points[i][a]);
-                    for (Measure m : set.askedList()) {
-                        const double* p = values[i].components(m);
-                        for (int c = 0; c < componentCount(m); ++c) table.push_back(p[c]);
-                    }
-                    table.push_back(static_cast<double>(values[i].flags));
+                    for (int a = 0; a < 3; ++a) rows.push_back(points[i][a]);
+                    rows.insert(rows.end(), table.begin() + i * M, table.begin() + (i + 1) * M);
                 }
                 NrrdWriteOptions wo;
                 wo.type = "double";
@@ -217,31 +215,23 @@ Command addProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                 for (const std::string& c : columns) names += (names.empty() ? "" : ",") + c;
                 wo.keyValues["columns"] = names;
                 wo.comments.push_back("curvflow probe table: one row per point, columns fastest");
-                writeNrrdArray(out, table, {C, points.size()}, wo);
+                writeNrrdArray(out, rows, {C, points.size()}, wo);
             } else {
                 std::string csv;
                 csv.reserve(points.size() * C * 20);
                 for (std::size_t c = 0; c < C; ++c) csv += (c ? "," : "") + columns[c];
                 csv += "\n";
                 char buf[32];
-                auto put = [&](double v) {
-                    std::snprintf(buf, sizeof buf, "%.17g", v);
-                    csv += buf;
-                };
                 for (std::size_t i = 0; i < points.size(); ++i) {
-                    for (int a = 0; a < 3; ++a) {
-                        put(points[i][a]);
-                        csv += ",";
-                    }
-                    for (Measure m : set.askedList()) {
-                        const double* p = values[i].components(m);
-                        for (int c = 0; c < componentCount(m); ++c) {
-                            put(p[c]);
-                            csv += ",";
+                    for (std::size_t c = 0; c < C; ++c) {
+                        const double v = c < 3 ? points[i][static_cast<int>(c)] : table[i * M + c - 3];
+                        if (c + 1 == C) {
+                            std::snprintf(buf, sizeof buf, "%u\n", static_cast<unsigned>(v));
+                        } else {
+                            std::snprintf(buf, sizeof buf, "%.17g,", v);
                         }
+                        csv += buf;
                     }
-                    csv += std::to_string(values[i].flags);
-                    csv += "\n";
                 }
                 writeFileAtomically(out, csv);
             }
