@@ -61,7 +61,7 @@ struct EvolverParams {
     /// (requiredHalfWidthVoxels()). A value below the requirement is a ConfigError.
     int halfWidthVoxels = 0;
     /// Eikonal renormalisation iterations of OpenVDB's LevelSetTracker after each step.
-    int renormIterations = 2;
+    int renormIterations = 1;
     /// false: every loop runs serially (results are identical either way).
     bool threaded = true;
 };

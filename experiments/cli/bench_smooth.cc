@@ -40,28 +40,6 @@ struct Row {
     std::string status;
 };
 
-/// Mean radius of the zero crossing (interface voxels projected with the central gradient).
-double meanRadius(const openvdb::FloatGrid& phi) {
-    const double dx = phi.voxelSize()[0];
-    auto acc = phi.getConstAccessor();
-    double sum = 0.0;
-    std::size_t n = 0;
-    for (auto it = phi.cbeginValueOn(); it; ++it) {
-        if (!(std::abs(*it) < dx)) continue;
-        const openvdb::Coord ijk = it.getCoord();
-        openvdb::Vec3d g;
-        for (int a = 0; a < 3; ++a) {
-            openvdb::Coord p = ijk, m = ijk;
-            p[a] += 1;
-            m[a] -= 1;
-            g[a] = (acc.getValue(p) - acc.getValue(m)) / (2.0 * dx);
-        }
-        sum += (phi.indexToWorld(ijk) - g * (double(*it) / g.lengthSqr())).length();
-        ++n;
-    }
-    return n ? sum / double(n) : 0.0;
-}
-
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
             double dtFactor, int renorm, bool threaded) {
     levelset::EvolverParams p;
@@ -141,6 +119,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     Manifest manifest("bench smooth", global);
     manifest.recordOptions(app);
     const bool threaded = global.effectiveThreads() > 1;
+    const int kRenorm = levelset::EvolverParams{}.renormIterations;  // our default
     std::vector<Row> rows;
     auto show = [&](const Row& r) {
         rows.push_back(r);
@@ -163,9 +142,9 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     show(vdb);
     const Row ours3 = runOurs(sphere, "mcf", o.iterations, 1.0, 3, threaded);
     show(ours3);
-    const Row ours2 = runOurs(sphere, "mcf", o.iterations, 1.0, 2, threaded);
+    const Row ours2 = runOurs(sphere, "mcf", o.iterations, 1.0, kRenorm, threaded);
     show(ours2);
-    Row oursIso = runOurs(sphere, "iso", o.iterations, 0.9, 2, threaded);
+    Row oursIso = runOurs(sphere, "iso", o.iterations, 0.9, kRenorm, threaded);
     show(oursIso);
 
     // 2. Noisy sphere, torus, csg at equal simulated time (all three share dt = 0.9 dx^2/6).
@@ -173,7 +152,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
         for (const char* method : {"mcf", "iso", "aniso"}) {
-            show(runOurs(spec.str(), method, o.iterations, 0.9, 2, threaded));
+            show(runOurs(spec.str(), method, o.iterations, 0.9, kRenorm, threaded));
         }
         Row v = runOpenVdb(spec.str(), int(std::lround(o.iterations * 0.9)));
         show(v);
@@ -183,15 +162,15 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     std::ostringstream lo, hi;
     lo << "sphere,voxels=" << o.voxels / 2 << ",noise=" << o.noise;
     hi << "sphere,voxels=" << o.voxels << ",noise=" << o.noise;
-    const Row rLo = runOurs(lo.str(), "iso", o.iterations, 0.9, 2, threaded);
+    const Row rLo = runOurs(lo.str(), "iso", o.iterations, 0.9, kRenorm, threaded);
     show(rLo);
-    const Row rHi = runOurs(hi.str(), "iso", o.iterations, 0.9, 2, threaded);
+    const Row rHi = runOurs(hi.str(), "iso", o.iterations, 0.9, kRenorm, threaded);
     show(rHi);
 
     // 4. The fourth-order baseline: its step is dx^4/72 (vs dx^2/6).
     std::ostringstream f;
     f << "sphere,voxels=" << o.voxels / 2 << ",noise=" << o.noise;
-    show(runOurs(f.str(), "fourth", o.iterations, 0.9, 2, threaded));
+    show(runOurs(f.str(), "fourth", o.iterations, 0.9, kRenorm, threaded));
 
     const double ratio2 = ours2.msPerIteration / vdb.msPerIteration;
     const double ratio3 = ours3.msPerIteration / vdb.msPerIteration;
@@ -199,7 +178,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     if (!global.quiet) {
         std::cout << std::setprecision(2) << "\nmcf vs OpenVDB LevelSetFilter::meanCurvature on "
                   << sphere << ": " << ratio3 << "x its time per iteration (3 renormalisations, "
-                  << "as OpenVDB), " << ratio2 << "x (2, our default); goal <= 1.5x\n"
+                  << "as OpenVDB), " << ratio2 << "x (" << kRenorm << ", our default); goal <= 1.5x\n"
                   << "iso, doubling the resolution: " << scaling
                   << "x the time per iteration (goal <= 4.5x; surface ~4x, volume 8x)\n"
                   << "ITK 5.2 fourth-order filters (DESIGN.md, not raced here): 68 / 64 ms per "
@@ -210,7 +189,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     writeFileAtomically(std::filesystem::path(o.out) / "results.csv", csvText(rows));
     auto& res = manifest.results();
     res["mcf_vs_openvdb_ratio_renorm3"] = ratio3;
-    res["mcf_vs_openvdb_ratio_renorm2"] = ratio2;
+    res["mcf_vs_openvdb_ratio_default_renorm"] = ratio2;
     res["iso_resolution_doubling_cost"] = scaling;
     res["iso_ms_per_iteration_radius40"] = oursIso.msPerIteration;
     res["itk_anchor_ms_per_iteration"] = 68.0;

@@ -168,7 +168,7 @@ TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
                 "best-fit sphere %.4f -> %.4f (%.1fx); energy %.4g -> %.4g, worst relative "
                 "rise %.2g\n", before, after, before / after, before1, after1, before1 / after1,
                 r.initial.energy, r.last.energy, worstRise);
-    // Measured 5.7x / 6.8x. NOTE: the issue asks 10x; a smooth residual of ~0.04 voxel stays
+    // Measured 6.2x / 7.0x. NOTE: the issue asks 10x; a smooth residual of ~0.04 voxel stays
     // (it grows with the tracker's renormalisation iterations: 0.040 at 1, 0.048 at 4).
     EXPECT_GT(before / after, 5.0);
     EXPECT_GT(before1 / after1, 6.0);
