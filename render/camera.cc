@@ -85,6 +85,14 @@ Ray Camera::generateRay(const Eigen::Vector2d& pRaster) const {
     return r;
 }
 
+Camera Camera::resized(const Eigen::Vector2i& resolution) const {
+    const Eigen::Vector3d eye = this->eye();
+    const Eigen::Vector3d target = eye + forward() * (mTarget - eye).norm();
+    return mProjection == Projection::Perspective
+               ? perspective(eye, target, mUp, mFovYDegrees, resolution)
+               : orthographic(eye, target, mUp, mOrthoWidth, resolution);
+}
+
 std::string Camera::describe() const {
     std::ostringstream os;
     os.precision(17);

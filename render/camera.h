@@ -55,6 +55,9 @@ public:
     int height() const { return mResolution.y(); }
     double fovYDegrees() const { return mFovYDegrees; }
     double orthoWidthWorld() const { return mOrthoWidth; }
+    /// @brief The same view at another image size (same field of view / ortho width).
+    /// @throw ConfigError for an empty size
+    Camera resized(const Eigen::Vector2i& resolution) const;
     /// @brief One line for metadata: "perspective eye=... target=... up=... fovy=... size=WxH".
     std::string describe() const;
 

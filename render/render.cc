@@ -83,6 +83,7 @@ struct Setup {
     openvdb::CoordBBox bbox;           ///< index bbox [min, max + 1] of the dilated topology
     Eigen::Vector3d lightCamera;
     int probeRadius = 2;
+    double distanceFactor = 0.0;  ///< > 0: sphere tracing, lattice steps per world unit of |f|
 };
 
 Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) {
@@ -108,6 +109,10 @@ Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) 
     u.stepWorld = s.stepVoxels * u.voxelWorld;
     u.refineWorld = s.refineVoxels * u.voxelWorld;
     u.lightCamera = s.lightCamera.normalized();
+    if (s.mode == Mode::Surface && s.distanceStepping &&
+        grid.getGridClass() == openvdb::GRID_LEVEL_SET) {
+        u.distanceFactor = 0.8 / u.stepWorld;  // |grad f| = 1: |f| is a safe distance
+    }
 
     // Volume mode without an opacity stage: a Levoy ramp at the isovalue, 1 voxel wide.
     if (s.mode == Mode::Volume && !s.transfer.hasOpacity()) {
@@ -325,7 +330,7 @@ private:
         double tPrev = 0.0, fPrev = 0.0;
         for (const Span& sp : mSpanList) {
             const double k0 = std::ceil(sp.t0 / h), k1 = std::floor(sp.t1 / h);
-            for (double k = k0; k <= k1; k += 1.0) {
+            for (double k = k0; k <= k1;) {
                 const double t = k * h;
                 std::uint32_t flags = 0;
                 const double f = valueAt(ray, t, mTrace ? &flags : nullptr);
@@ -338,6 +343,9 @@ private:
                 havePrev = true;
                 tPrev = t;
                 fPrev = f;
+                // Sphere tracing on the lattice: |f| is a lower bound on the distance to the
+                // surface for a distance field, so whole steps below 0.8 |f| cannot skip it.
+                k += std::max(1.0, std::floor(mU.distanceFactor * std::abs(f)));
             }
         }
     }
@@ -565,6 +573,35 @@ std::string formatTrace(const std::vector<TraceSample>& trace) {
         os << "\n";
     }
     return os.str();
+}
+
+std::pair<double, double> visibleRange(const openvdb::FloatGrid& grid,
+                                       const RenderSettings& settings, Measure m,
+                                       int previewPixels) {
+    CF_CHECK(ConfigError, curvature::componentCount(m) == 1, "visibleRange: '", curvature::name(m),
+             "' is not a scalar measure");
+    RenderSettings s = settings;
+    const double scale =
+        double(previewPixels) / std::max(settings.camera.width(), settings.camera.height());
+    s.camera = settings.camera.resized(
+        {std::max(1, int(std::lround(settings.camera.width() * scale))),
+         std::max(1, int(std::lround(settings.camera.height() * scale)))});
+    s.aovs = {std::string(curvature::name(m))};
+    s.shading = Shading::None;
+    TransferFunction opacityOnly;
+    for (const Stage& o : settings.transfer.opacityStages()) opacityOnly.addOpacity(o);
+    s.transfer = opacityOnly;
+    const Image img = render(grid, s);
+    const std::vector<float>& a = img.channel("A");
+    const std::vector<float>& v = img.channel(4);
+    std::vector<double> values;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        if (a[i] > 0.5f) values.push_back(v[i]);
+    }
+    if (values.empty()) return {0.0, 0.0};
+    std::sort(values.begin(), values.end());
+    auto pct = [&](double p) { return values[std::size_t(p * (values.size() - 1) + 0.5)]; };
+    return {pct(0.02), pct(0.98)};
 }
 
 ImageMetadata renderMetadata(const openvdb::FloatGrid& grid, const RenderSettings& s,

@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "curvature/kernel.h"
@@ -71,6 +72,10 @@ struct RenderSettings {
     int tileSize = 16;            ///< pixels per tile edge (the unit of parallel work)
     int threads = 0;              ///< 0: all cores; 1: serial; N: at most N threads
     bool skipEmpty = true;        ///< false: march the whole grid bounding box (tests)
+    /// @brief Surface mode on a GRID_LEVEL_SET grid (values are world distances): advance
+    /// max(1, floor(0.8 |f - iso| / step)) lattice steps at a time (sphere tracing on the
+    /// sample lattice). Other grids always take single steps.
+    bool distanceStepping = true;
 };
 
 /// @brief Counters of one render (sums over all rays; integers are exact).
@@ -121,6 +126,14 @@ std::string formatTrace(const std::vector<TraceSample>& trace);
 /// transfer function (JSON), step, grid name and stats when given.
 ImageMetadata renderMetadata(const openvdb::FloatGrid& grid, const RenderSettings& settings,
                              const RenderStats* stats = nullptr);
+
+/// @brief Robust range of a measure over what the camera sees: its 2nd and 98th percentiles
+/// over the covered pixels of a small preview render (the settings' mode, camera resized to
+/// about `previewPixels` across). For automatic colormap ranges. (0, 0) when nothing is hit.
+/// @throw ConfigError as render()
+std::pair<double, double> visibleRange(const openvdb::FloatGrid& grid,
+                                       const RenderSettings& settings, curvature::Measure m,
+                                       int previewPixels = 96);
 
 /// @brief The AOV channel names a list expands to ("normal" -> normal_x, normal_y, normal_z).
 /// @throw ConfigError for an unknown name

@@ -68,6 +68,7 @@ TEST_P(Determinism, OneAndTwoThreadsAndAnyTileSizeAreBitIdentical) {
 TEST_P(Determinism, SkippingChangesNoPixelAndTakesFewerSamples) {
     auto grid = torus();
     RenderSettings s = settings(GetParam());
+    s.distanceStepping = false;  // sphere tracing visits other lattice points in the gaps
     RenderStats on, off;
     const Image a = render(*grid, s, &on);
     s.skipEmpty = false;
@@ -100,6 +101,27 @@ TEST_P(Determinism, PixelTraceReproducesThePixel) {
     }
     EXPECT_GT(checked, 3);
     EXPECT_THROW(tracePixel(*grid, s, 61, 0), ConfigError);
+}
+
+// Sphere tracing on the lattice (level sets) finds the same crossings with fewer samples.
+TEST(DistanceStepping, SameSurfaceFewerSamples) {
+    auto grid = torus();
+    RenderSettings s = settings(Mode::Surface);
+    s.distanceStepping = false;
+    RenderStats plain, traced;
+    const Image a = render(*grid, s, &plain);
+    s.distanceStepping = true;
+    const Image b = render(*grid, s, &traced);
+    EXPECT_LT(traced.samples * 2, plain.samples);
+    EXPECT_EQ(traced.hits, plain.hits);
+    const auto &da = a.channel("depth"), &db = b.channel("depth");
+    const auto &ka = a.channel("k1"), &kb = b.channel("k1");
+    for (std::size_t i = 0; i < da.size(); ++i) {
+        EXPECT_NEAR(da[i], db[i], 1e-3 * 0.03);  // refinement tolerance: 1e-3 voxel
+        EXPECT_NEAR(ka[i], kb[i], 1e-3);
+    }
+    std::printf("distance stepping: %llu vs %llu samples\n", (unsigned long long)traced.samples,
+                (unsigned long long)plain.samples);
 }
 
 INSTANTIATE_TEST_SUITE_P(Modes, Determinism, ::testing::Values(Mode::Surface, Mode::Volume),
