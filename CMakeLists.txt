@@ -78,6 +78,7 @@ add_library(curvflow_experiments STATIC ${EXPERIMENTS_SOURCES})
 target_link_libraries(curvflow_experiments PUBLIC curvflow_levelset curvflow_render
   nlohmann_json::nlohmann_json CLI11::CLI11)
 add_dependencies(curvflow_experiments curvflow_git_revision)
+target_compile_definitions(curvflow_experiments PRIVATE CURVFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_executable(curvflow experiments/main.cc)
 target_link_libraries(curvflow PRIVATE curvflow_experiments)
 

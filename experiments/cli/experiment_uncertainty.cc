@@ -1,13 +1,234 @@
 // SPDX-License-Identifier: Apache-2.0
-// PLACEHOLDER: replaced by the issue that builds it.
+/// @file experiments/cli/experiment_uncertainty.cc
+/// @brief `curvflow experiment uncertainty`: flowline curvature as a measure of isosurface
+/// uncertainty across an isovalue sweep (paper Sec. 7, Fig. 11). Each isovalue is rendered as
+/// a pseudo-isosurface (a narrow Levoy opacity ramp) with flowline curvature colour-mapped
+/// through one colour table common to all, from one camera; per isovalue the surface area,
+/// mean / 95th-percentile flowline curvature and the area fraction above a threshold.
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "curvature/measure.h"
+#include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "experiments/cli/commands.h"
+#include "experiments/common/inputs.h"
+#include "experiments/common/isosurface_stats.h"
+#include "experiments/common/montage.h"
+#include "experiments/common/options.h"
+#include "render/image_io.h"
+#include "render/render.h"
 
 namespace curvflow::experiments {
 
-Command addUncertaintyExperiment(CLI::App& parent, const GlobalOptions& /*global*/) {
-    CLI::App* app = parent.add_subcommand("uncertainty", "(not built yet)");
-    return {app, []() -> int { throw ConfigError("uncertainty is not built yet"); }};
+namespace fs = std::filesystem;
+
+namespace {
+
+struct UncertaintyOptions {
+    std::string input;  // empty: the head CT from scripts/fetch-data
+    std::string grid;
+    std::string isovalues = "250:700:6";
+    std::string inside = "higher";
+    std::string filters = "bspline3";
+    double threshold = 0.0;  // 1/world; 0: half the largest p95 over the sweep
+    double colorMax = 0.0;  // 1/world; 0: the median over the sweep of the 95th percentiles
+    double widthVoxels = 1.0;
+    double stepVoxels = 0.5;
+    std::string size = "256x256";
+    std::string view = "0,1,0.2";
+    std::string up = "0,0,1";
+    std::string out = "out/uncertainty";
+    int columns = 3;
+};
+
+std::vector<double> parseIsovalues(const std::string& s) {
+    double a = 0, b = 0;
+    int n = 0;
+    char c1 = 0, c2 = 0, extra = 0;
+    std::istringstream in(s);
+    in >> a >> c1 >> b >> c2 >> n;
+    CF_CHECK(ConfigError, in && !(in >> extra) && c1 == ':' && c2 == ':' && n >= 1 && n <= 1000 &&
+                              std::isfinite(a) && std::isfinite(b) && (n == 1 || a != b),
+             "--isovalues '", s, "': expected a:b:n with 1 <= n <= 1000");
+    std::vector<double> v(n);
+    for (int i = 0; i < n; ++i) v[i] = (n == 1) ? a : a + (b - a) * i / (n - 1);
+    return v;
+}
+
+fs::path defaultHeadCt() {
+    const fs::path src(CURVFLOW_SOURCE_DIR);
+    const fs::path ct = src / ".cache" / "data" / "ct-head.nrrd";
+    if (!fs::exists(ct)) {
+        std::cerr << "curvflow: fetching the head CT (scripts/fetch-data ct)\n";
+        const std::string cmd = "python3 '" + (src / "scripts" / "fetch-data").string() + "' ct";
+        CF_CHECK(IoError, std::system(cmd.c_str()) == 0 && fs::exists(ct),
+                 "could not fetch the head CT with scripts/fetch-data; pass --input FILE");
+    }
+    return ct;
+}
+
+std::string csvText(const std::vector<IsosurfaceStats>& stats, const std::vector<double>& seconds) {
+    std::ostringstream o;
+    o << std::setprecision(10)
+      << "isovalue,area,flowline_mean,flowline_p95,fraction_above,mean_curvature_mean,samples,"
+         "outside_band,render_seconds\n";
+    for (std::size_t i = 0; i < stats.size(); ++i) {
+        const auto& s = stats[i];
+        o << s.isovalue << ',' << s.area << ',' << s.flowlineMean << ',' << s.flowlineP95 << ','
+          << s.fractionAbove << ',' << s.meanCurvatureMean << ',' << s.samples << ','
+          << s.outsideBand << ',' << seconds[i] << '\n';
+    }
+    return o.str();
+}
+
+int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    Manifest manifest("experiment uncertainty", global);
+    manifest.recordOptions(app);
+    const std::vector<double> iso = parseIsovalues(o.isovalues);
+    const Eigen::Vector2i size = parseSize(o.size);
+    const Eigen::Vector3d viewDir = parseVec3(o.view, "--view");
+    const Eigen::Vector3d up = parseVec3(o.up, "--up");
+    const curvature::Inside inside = curvature::parseInside(o.inside);
+    CF_CHECK(ConfigError, o.widthVoxels > 0 && o.stepVoxels > 0, "--width and --step must be > 0");
+
+    const std::string input = o.input.empty() ? defaultHeadCt().string() : o.input;
+    LoadedInput in = manifest.phase("load", [&] { return loadInput(input, o.grid); });
+    if (!in.file.empty()) manifest.addInput(in.file, "volume");
+    manifest.setParameter("input_description", in.description);
+    const openvdb::FloatGrid& volume = *in.grid;
+
+    IsosurfaceStatsOptions so;
+    so.inside = inside;
+    so.filters = o.filters;
+    std::vector<IsosurfaceStats> stats =
+        manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
+    std::vector<double> p95;
+    for (const auto& s : stats) p95.push_back(s.flowlineP95);
+    std::sort(p95.begin(), p95.end());
+    const double p95Max = p95.back();
+    const double kmax = o.colorMax > 0 ? o.colorMax : p95[p95.size() / 2];
+    CF_CHECK(ConfigError, p95Max > 0, input, ": no isosurface found for --isovalues ", o.isovalues,
+             " (values outside the data?)");
+    const double threshold = o.threshold > 0 ? o.threshold : 0.5 * p95Max;
+    manifest.setParameter("threshold_used", threshold);
+    manifest.setParameter("colormap_max_flowline", kmax);
+    if (threshold != so.flowlineThreshold) {  // second pass only for the fraction above
+        so.flowlineThreshold = threshold;
+        stats = manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
+    }
+
+    // one camera and one colour table for every isovalue
+    render::RenderSettings rs;
+    rs.camera = autoCamera(volume, viewDir, up, size);
+    rs.mode = render::Mode::Volume;
+    rs.filters = curvature::FilterSet::fromSpec(o.filters);
+    rs.inside = inside;
+    rs.shading = render::Shading::Phong;
+    rs.stepVoxels = o.stepVoxels;
+    rs.aovs = {"flowline", "gradmag"};
+    rs.threads = global.effectiveThreads();
+    const render::TransferFunction colour =
+        render::TransferFunction::colorBy(curvature::Measure::Flowline, 0.0, kmax, "sequential");
+
+    const fs::path outDir = o.out, framesDir = outDir / "frames";
+    makeOutputDir(framesDir);
+    std::vector<render::Image> frames;
+    std::vector<std::string> labels;
+    std::vector<double> seconds;
+    TerminalProgress progress(global.quiet);
+    progress.begin("uncertainty", static_cast<std::int64_t>(iso.size()));
+    for (std::size_t i = 0; i < iso.size(); ++i) {
+        render::Stage ramp;
+        ramp.kind = render::Stage::Kind::LevoyOpacity;
+        ramp.iso = iso[i];
+        ramp.widthVoxels = o.widthVoxels;
+        ramp.alphaMax = 1.0;
+        rs.transfer = colour;
+        rs.transfer.addOpacity(ramp);
+        rs.iso = iso[i];
+        render::RenderStats rstats;
+        const render::Image img =
+            manifest.phase("render", [&] { return render::render(volume, rs, &rstats); });
+        seconds.push_back(rstats.seconds);
+        std::ostringstream name;
+        name << std::setw(3) << std::setfill('0') << i;
+        render::writeExr(framesDir / (name.str() + ".exr"), img, render::renderMetadata(volume, rs, &rstats));
+        render::writePng(framesDir / (name.str() + ".png"), img);
+        manifest.addOutput(framesDir / (name.str() + ".exr"));
+        frames.push_back(img);
+        std::ostringstream label;
+        label << iso[i];
+        labels.push_back(label.str());
+        progress.advance();
+    }
+    progress.end();
+    render::writePng(outDir / "montage.png", montage(frames, o.columns, labels), std::nullopt);
+    writeFileAtomically(outDir / "isovalues.csv", csvText(stats, seconds));
+    const bool charts = runPlot("uncertainty", outDir / "isovalues.csv", outDir);
+
+    std::size_t best = 0;
+    for (std::size_t i = 1; i < stats.size(); ++i)
+        if (stats[i].area > 0 && (stats[best].area == 0 || stats[i].flowlineMean < stats[best].flowlineMean))
+            best = i;
+    std::ostringstream rep;
+    rep << std::setprecision(4) << "curvflow experiment uncertainty\n"
+        << "  input      " << in.description << "\n"
+        << "  isovalues  " << o.isovalues << " (" << iso.size() << "), flowline colormap 0.."
+        << kmax << " 1/world, threshold " << threshold << "\n"
+        << "  isovalue   area        mean kf     p95 kf      above\n";
+    for (const auto& s : stats) {
+        rep << "  " << std::left << std::setw(10) << s.isovalue << " " << std::setw(11) << s.area
+            << " " << std::setw(11) << s.flowlineMean << " " << std::setw(11) << s.flowlineP95
+            << " " << s.fractionAbove << std::right << "\n";
+    }
+    rep << "  least uncertain isovalue: " << stats[best].isovalue << " (mean flowline curvature "
+        << stats[best].flowlineMean << ")\n"
+        << "  montage    " << (outDir / "montage.png").string() << "\n"
+        << "  table      " << (outDir / "isovalues.csv").string() << "\n"
+        << "  charts     " << (charts ? (outDir / "uncertainty.png").string() : std::string("(not made)"))
+        << "\n";
+    writeFileAtomically(outDir / "report.txt", rep.str());
+    manifest.results()["least_uncertain_isovalue"] = stats[best].isovalue;
+    manifest.results()["threshold"] = threshold;
+    manifest.addOutput(outDir / "isovalues.csv");
+    manifest.addOutput(outDir / "montage.png");
+    manifest.setStatus("ok");
+    manifest.write(outDir);
+    if (!global.quiet) std::cout << rep.str();
+    return kExitOk;
+}
+
+}  // namespace
+
+Command addUncertaintyExperiment(CLI::App& experiment, const GlobalOptions& global) {
+    auto o = std::make_shared<UncertaintyOptions>();
+    CLI::App* app = experiment.add_subcommand(
+        "uncertainty", "flowline-curvature uncertainty across an isovalue sweep (Fig. 11)");
+    app->option_defaults()->always_capture_default();
+    app->add_option("--input", o->input, "scalar volume (.nrrd/.nhdr/.vdb); default: the head CT");
+    app->add_option("--grid", o->grid, "grid name in a .vdb");
+    app->add_option("--isovalues", o->isovalues, "sweep a:b:n (n isovalues from a to b)");
+    app->add_option("--inside", o->inside, "lower|higher values inside (CT: higher)");
+    app->add_option("--filters", o->filters, "filter set");
+    app->add_option("--threshold", o->threshold,
+                    "flowline curvature (1/world) above which the surface counts as uncertain; "
+                    "0: half the largest 95th percentile of the sweep");
+    app->add_option("--color-max", o->colorMax,
+                    "flowline curvature (1/world) at the top of the colormap; 0: the median of "
+                    "the sweep's 95th percentiles");
+    app->add_option("--width", o->widthVoxels, "opacity ramp half-width, voxels");
+    app->add_option("--step", o->stepVoxels, "ray step, voxels");
+    app->add_option("--size", o->size, "frame size WxH");
+    app->add_option("--view", o->view, "direction from the volume's centre to the eye x,y,z");
+    app->add_option("--up", o->up, "up vector x,y,z");
+    app->add_option("--columns", o->columns, "montage columns");
+    app->add_option("--out", o->out, "output folder");
+    return {app, [o, app, &global] { return runUncertainty(*o, *app, global); }};
 }
 
 }  // namespace curvflow::experiments

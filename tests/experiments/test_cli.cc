@@ -42,7 +42,7 @@ TEST(Cli, EverySubcommandHasHelp) {
 }
 
 TEST(Cli, UnknownOptionIsAUsageErrorOnOneLine) {
-    const auto r = runCurvflow("probe --no-such-option");
+    const auto r = runCurvflow("experiment crease --no-such-option");
     EXPECT_EQ(r.exitCode, 1);
     EXPECT_NE(r.err.find("no-such-option"), std::string::npos) << r.err;
     // one line: the message and its newline, nothing else
