@@ -12,8 +12,6 @@
 /// `name_xx,name_xy,name_xz,name_yy,name_yz,name_zz`), then `flags` (1 outside band,
 /// 2 small gradient); CSV with a header, or a binary NRRD of doubles with columns fastest
 /// (sizes C N, the column names in the `columns:=` key). manifest.json goes beside it.
-#include <openvdb/io/File.h>
-
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -26,6 +24,7 @@
 #include "curvature/util/error.h"
 #include "curvature/volume_io.h"
 #include "experiments/cli/commands.h"
+#include "experiments/common/inputs.h"
 
 namespace curvflow::experiments {
 
@@ -84,33 +83,6 @@ std::vector<Eigen::Vector3d> readPoints(const fs::path& path) {
     return pts;
 }
 
-/// .vdb (a float grid, by name) or .nrrd/.nhdr. TODO(lead): switch to loadInput() once
-/// experiments/common/inputs.cc is built, for scenes and meshes too.
-openvdb::FloatGrid::Ptr loadField(const std::string& input, const std::string& gridName) {
-    if (endsWith(input, ".nrrd") || endsWith(input, ".nhdr")) return readNrrd(input);
-    CF_CHECK(ConfigError, endsWith(input, ".vdb"), "input '", input,
-             "': expected a .vdb, .nrrd or .nhdr file");
-    CF_CHECK(IoError, fs::exists(input), "input '", input, "': no such file");
-    openvdb::io::File file(input);
-    try {
-        file.open(false);
-    } catch (const std::exception& e) {
-        throw IoError(detail::concat("input '", input, "': not a readable OpenVDB file (",
-                                     e.what(), ")"));
-    }
-    openvdb::GridPtrVecPtr grids = file.getGrids();
-    file.close();
-    std::string names;
-    for (const auto& g : *grids) {
-        names += (names.empty() ? "'" : ", '") + g->getName() + "' (" + g->valueType() + ")";
-        auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
-        if (f && (gridName.empty() || g->getName() == gridName)) return f;
-    }
-    throw ConfigError(detail::concat("input '", input, "': no float grid",
-                                     gridName.empty() ? "" : " named '" + gridName + "'",
-                                     "; it holds: ", names.empty() ? "nothing" : names));
-}
-
 Eigen::Vector3d parseVec3(const std::string& s, const std::string& what) {
     std::string t = s;
     for (char& c : t) {
@@ -135,7 +107,8 @@ Command addProbeCommand(CLI::App& parent, const GlobalOptions& global) {
         double gradientThreshold = 1e-9;
     };
     auto opt = std::make_shared<Options>();
-    app->add_option("--input,-i", opt->input, "field: .vdb (float grid) or .nrrd/.nhdr volume")
+    app->add_option("--input,-i", opt->input,
+                    "field: .vdb (float grid), .nrrd/.nhdr volume, mesh, or scene:NAME[,k=v...]")
         ->required();
     app->add_option("--grid", opt->grid, "grid name in a .vdb (default: the first float grid)");
     app->add_option("--points,-p", opt->points,
@@ -173,9 +146,11 @@ Command addProbeCommand(CLI::App& parent, const GlobalOptions& global) {
         Manifest manifest("probe", global);
         manifest.recordOptions(*app);
         manifest.setParameter("filters_spec", filters.spec());
-        openvdb::FloatGrid::Ptr grid =
-            manifest.phase("load", [&] { return loadField(opt->input, opt->grid); });
-        manifest.addInput(opt->input, "field");
+        const LoadedInput loaded =
+            manifest.phase("load", [&] { return loadInput(opt->input, opt->grid); });
+        const openvdb::FloatGrid::Ptr grid = loaded.grid;
+        if (!loaded.file.empty()) manifest.addInput(loaded.file, "field");
+        manifest.setParameter("input_description", loaded.description);
         std::vector<Eigen::Vector3d> points =
             manifest.phase("read_points", [&] { return readPoints(opt->points); });
         manifest.addInput(opt->points, "points");
