@@ -56,6 +56,14 @@ std::vector<std::pair<std::string, openvdb::math::Transform::Ptr>> testMaps() {
     return maps;
 }
 
+/// Every named set plus custom triples of the parameterised families (Mitchell–Netravali BC).
+std::vector<std::string> testedSets() {
+    std::vector<std::string> sets = namedFilterSets();
+    sets.push_back("bc:1/3,1/3/bc:1/3,1/3:d1/bc:1/3,1/3:d2");
+    sets.push_back("bc:1,0/bc:1,0:d1/bc:1,0:d2");  // = the cubic B-spline
+    return sets;
+}
+
 double relErr(double got, double want, double scale) {
     return std::abs(got - want) / std::max(1.0, scale);
 }
@@ -65,7 +73,7 @@ double relErr(double got, double want, double scale) {
 TEST(Probe, ReproducesPolynomialsToTheAccuracyDegreeOnAnyAffineGrid) {
     // index box [-12, 19]^3: footprints cross leaf boundaries and the origin
     const openvdb::CoordBBox box(openvdb::Coord(-12), openvdb::Coord(19));
-    for (const std::string& setName : namedFilterSets()) {
+    for (const std::string& setName : testedSets()) {
         const FilterSet fs = FilterSet::fromSpec(setName);
         const ExactDegrees ex = exactDegrees(fs);
         SCOPED_TRACE(setName + " exact below degree value " + std::to_string(ex.value) +
@@ -122,7 +130,7 @@ TEST(Probe, PolynomialReproductionIsExactInDoublePrecisionArithmetic) {
         makeTransform(Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero());
     const openvdb::FloatGrid::Ptr grid =
         sampleField(poly, *xform, openvdb::CoordBBox(openvdb::Coord(-10), openvdb::Coord(10)));
-    for (const std::string& setName : namedFilterSets()) {
+    for (const std::string& setName : testedSets()) {
         const FilterSet fs = FilterSet::fromSpec(setName);
         const ExactDegrees ex = exactDegrees(fs);
         Probe probe(*grid, fs);
@@ -247,7 +255,7 @@ TEST(Probe, CurvatureOfSdfsConvergesAtThePromisedOrder) {
          }},
         {&torus, [&](const Eigen::Vector3d& x, double& k1, double& k2) { torus.curvatures(x, k1, k2); }},
     };
-    for (const std::string& setName : namedFilterSets()) {
+    for (const std::string& setName : testedSets()) {
         const FilterSet fs = FilterSet::fromSpec(setName);
         const int order = std::min({accuracyOrder(fs.value), accuracyOrder(fs.d1),
                                     accuracyOrder(fs.d2)});
@@ -296,7 +304,7 @@ TEST(Probe, MarschnerLobbConvergesAtThePromisedOrder) {
         if (pts.size() == 120) break;
     }
     ASSERT_GE(pts.size(), 60u);
-    for (const std::string& setName : namedFilterSets()) {
+    for (const std::string& setName : testedSets()) {
         const FilterSet fs = FilterSet::fromSpec(setName);
         const int order = std::min({accuracyOrder(fs.value), accuracyOrder(fs.d1),
                                     accuracyOrder(fs.d2)});

@@ -49,7 +49,9 @@ struct TeemSet {
 const std::vector<TeemSet>& teemSets() {
     static const std::vector<TeemSet> sets = [] {
         std::vector<TeemSet> out;
-        for (const std::string& name : namedFilterSets()) {
+        std::vector<std::string> names = namedFilterSets();
+        names.push_back("bc:1/3,1/3/bc:1/3,1/3:d1/bc:1/3,1/3:d2");  // Teem: cubic:B,C
+        for (const std::string& name : names) {
             const FilterSet fs = FilterSet::fromSpec(name);
             TeemSet t{name, teemKernelSpec(fs.value), teemKernelSpec(fs.d1), teemKernelSpec(fs.d2)};
             if (!t.k00.empty() && !t.k11.empty() && !t.k22.empty()) out.push_back(t);
@@ -102,6 +104,7 @@ TEST(Teem, ThePapersSetsHaveTeemEquivalents) {
     EXPECT_EQ(got["ctmr-bspline3"], "ctmr/bspln3d/bspln3dd");
     EXPECT_EQ(got["c4hexic"], "c4hexic/c4hexicd/c4hexicdd");
     EXPECT_EQ(got["moller8"], "tmf:0,3,4/tmf:1,3,4/tmf:2,3,4");
+    EXPECT_EQ(got.count("bc:1/3,1/3/bc:1/3,1/3:d1/bc:1/3,1/3:d2"), 1u);
 }
 
 void crossCheck(const Field& field, const openvdb::math::Transform& xform,
