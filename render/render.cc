@@ -411,6 +411,12 @@ private:
                 if (preTest) {
                     // Opacity first, from the cheaper derivatives it needs; most samples stop here.
                     const curvature::Sample s0 = mProbe.atWorld(ray.at(t), mU.opacityNeed);
+                    // A footprint that leaves the active voxels sees background values, not
+                    // data (the faces of a dense volume): transparent, as in Teem's gage.
+                    if (s0.flags & curvature::kOutsideBand) {
+                        ++c.outside;
+                        continue;
+                    }
                     const MeasureValues m0 =
                         curvature::evaluate(s0, mU.opacitySet, mU.s.inside, -ray.dir, eo);
                     if (mU.s.transfer.correctedOpacity(m0) <= 0.0) {
@@ -420,7 +426,9 @@ private:
                     }
                 }
                 const MeasureValues mv = measure(ray, t, c);
-                const double a = mU.s.transfer.correctedOpacity(mv);
+                const double a = (mv.flags & curvature::kOutsideBand)
+                                     ? 0.0
+                                     : mU.s.transfer.correctedOpacity(mv);
                 if (a <= 0.0) {
                     if (mTrace) traceMarch(ray, t, mv[Measure::Value] - mU.s.iso, mv.flags,
                                            TraceSample::Kind::March);

@@ -10,7 +10,8 @@
 ///   safeguarded secant/bisection to refineVoxels, probe (with Hessian) and shade once.
 ///   Exact and fast for level sets.
 /// - Volume mode: post-classification front-to-back compositing, opacity corrected for the
-///   step, early termination at opacityCutoff.
+///   step, early termination at opacityCutoff. Samples whose kernel footprint leaves the
+///   active voxels are transparent (they would see background, not data: dense volume faces).
 /// Colour = shading g(n.l) * transfer colour; AOVs are the hit's measures (surface) or the
 /// opacity-weighted average of the composited samples (volume).
 /// Images are a pure function of (grid, settings): tiles run on TBB and the result is
@@ -87,7 +88,7 @@ struct RenderStats {
     std::uint64_t refineProbes = 0;   ///< value probes spent refining crossings
     std::uint64_t shadeProbes = 0;    ///< full (Hessian) probes used for shading / AOVs
     std::uint64_t earlyTerminations = 0;  ///< volume: rays stopped at opacityCutoff
-    std::uint64_t outsideBand = 0;    ///< shaded samples whose footprint left the band
+    std::uint64_t outsideBand = 0;    ///< samples whose footprint left the active voxels
     double lengthMarchedWorld = 0.0;  ///< ray length inside active spans
     double lengthSkippedWorld = 0.0;  ///< ray length inside the bounding box but skipped
     int threads = 1;                  ///< threads used
