@@ -124,6 +124,7 @@ Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) 
     u.s.transfer.prepare(u.voxelWorld, u.stepWorld, s.refStepVoxels * u.voxelWorld);
 
     u.shadeSet = u.s.transfer.measures();
+    u.shadeSet.add(Measure::Value);  // traces and AOVs report it; free from the probe
     if (s.shading != Shading::None) u.shadeSet.add(Measure::Normal);
     for (const Stage& st : u.s.transfer.opacityStages()) {
         if (st.kind == Stage::Kind::LevoyOpacity) u.opacitySet.add(Measure::Value).add(Measure::GradMag);
