@@ -13,6 +13,7 @@
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "curvature/fields.h"
 #include "curvature/kernel.h"
@@ -168,6 +169,21 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                                     (0.5 + s * std::cos(b)) * std::sin(a), s * std::sin(b));
             }
             volumes.push_back(std::move(v));
+            // the same points sorted by cell (z, y, x): coherent access, as along rays or band
+            // voxels; both programs re-use cached footprints and cache lines
+            const std::size_t nRandom = volumes.size();
+            for (std::size_t i = 0; i < nRandom; ++i) {
+                Volume s = volumes[i];
+                s.name += "-sorted";
+                const openvdb::math::Transform& xf = s.grid->transform();
+                auto key = [&](const Eigen::Vector3d& p) {
+                    const openvdb::Vec3d x = xf.worldToIndex(openvdb::Vec3d(p[0], p[1], p[2]));
+                    return std::make_tuple(std::floor(x[2]), std::floor(x[1]), std::floor(x[0]));
+                };
+                std::sort(s.points.begin(), s.points.end(),
+                          [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return key(a) < key(b); });
+                volumes.push_back(std::move(s));
+            }
             if (teem) {
                 for (Volume& vol : volumes) {
                     vol.nrrd = dir / (vol.name + ".nrrd");
