@@ -108,13 +108,21 @@ int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const Globa
     std::vector<IsosurfaceStats> stats =
         manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
     std::vector<double> p95;
-    for (const auto& s : stats) p95.push_back(s.flowlineP95);
+    double totalArea = 0;
+    for (const auto& s : stats) {
+        p95.push_back(s.flowlineP95);
+        totalArea += s.area;
+    }
+    CF_CHECK(ConfigError, totalArea > 0, input, ": no isosurface found for --isovalues ",
+             o.isovalues, " (values outside the data?)");
     std::sort(p95.begin(), p95.end());
     const double p95Max = p95.back();
-    const double kmax = o.colorMax > 0 ? o.colorMax : p95[p95.size() / 2];
-    CF_CHECK(ConfigError, p95Max > 0, input, ": no isosurface found for --isovalues ", o.isovalues,
-             " (values outside the data?)");
-    const double threshold = o.threshold > 0 ? o.threshold : 0.5 * p95Max;
+    // straight flowlines everywhere (p95 = 0) still need a colormap range
+    const double kmax = o.colorMax > 0               ? o.colorMax
+                        : p95[p95.size() / 2] > 0    ? p95[p95.size() / 2]
+                        : p95Max > 0                 ? p95Max
+                                                     : 1.0;
+    const double threshold = o.threshold > 0 ? o.threshold : (p95Max > 0 ? 0.5 * p95Max : 1.0);
     manifest.setParameter("threshold_used", threshold);
     manifest.setParameter("colormap_max_flowline", kmax);
     if (threshold != so.flowlineThreshold) {  // second pass only for the fraction above
