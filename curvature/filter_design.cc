@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
+#include "curvature/util/math.h"
 #include "curvature/filter_design.h"
 
 #include <algorithm>
@@ -18,18 +19,6 @@ namespace {
 
 using Matrix = Eigen::MatrixXd;
 using Vector = Eigen::VectorXd;
-
-double binomial(int n, int j) {
-    double b = 1.0;
-    for (int i = 0; i < j; ++i) b = b * (n - i) / (i + 1);
-    return b;
-}
-
-double factorial(int n) {
-    double f = 1.0;
-    for (int i = 2; i <= n; ++i) f *= i;
-    return f;
-}
 
 /// The linear system A c = b of a design request; rows scaled to unit largest entry.
 struct System {

@@ -1,4 +1,5 @@
 // SPDX-License-Identifier: Apache-2.0
+#include "curvature/util/math.h"
 #include "curvature/kernel_properties.h"
 
 #include <algorithm>
@@ -17,18 +18,6 @@ double maxAbsCoef(const Kernel1D& k) {
     double m = 0.0;
     for (double c : k.coefficients()) m = std::max(m, std::fabs(c));
     return m;
-}
-
-double binomial(int n, int j) {
-    double b = 1.0;
-    for (int i = 0; i < j; ++i) b = b * (n - i) / (i + 1);
-    return b;
-}
-
-double factorial(int n) {
-    double f = 1.0;
-    for (int i = 2; i <= n; ++i) f *= i;
-    return f;
 }
 
 /// Coefficients of (u + c)^n in u.

@@ -56,22 +56,6 @@ struct CreaseOptions {
     bool noMovie = false;
 };
 
-/// Level sets of a scalar volume, resampled to cubic voxels when the scan's are not (the head
-/// CT's 0.96 x 0.96 x 1.5 mm): the evolvers need one dx.
-openvdb::FloatGrid::Ptr levelSetFromVolume(const openvdb::FloatGrid& volume, double iso,
-                                           bool insideHigher) {
-    openvdb::FloatGrid::Ptr ls = levelset::volumeToLevelSet(volume, iso, insideHigher);
-    if (ls->hasUniformVoxels()) return ls;
-    const openvdb::Vec3d vs = ls->voxelSize();
-    const double dx = std::min({vs[0], vs[1], vs[2]});
-    openvdb::FloatGrid::Ptr cubic = openvdb::FloatGrid::create(ls->background());
-    cubic->setTransform(openvdb::math::Transform::createLinearTransform(dx));
-    cubic->setGridClass(openvdb::GRID_LEVEL_SET);
-    openvdb::tools::resampleToMatch<openvdb::tools::BoxSampler>(*ls, *cubic);
-    cubic->setName(ls->getName());
-    return openvdb::tools::levelSetRebuild(*cubic, 0.0f, 3.0f);
-}
-
 std::string frameName(int iteration, const char* ext) {
     std::ostringstream s;
     s << std::setw(4) << std::setfill('0') << iteration << ext;
@@ -118,17 +102,8 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     LoadedInput in = manifest.phase("load", [&] { return loadInput(o.input, o.grid, o.voxels); });
     if (!in.file.empty()) manifest.addInput(in.file, "input");
     manifest.setParameter("input_description", in.description);
-    openvdb::FloatGrid::Ptr phi;
-    if (in.isLevelSet) {
-        phi = in.grid;
-    } else {
-        CF_CHECK(ConfigError, std::isfinite(o.iso), o.input,
-                 ": a scalar volume needs --iso (the isovalue of the surface to smooth)");
-        CF_CHECK(ConfigError, o.inside == "higher" || o.inside == "lower", "--inside '",
-                 o.inside, "': expected lower or higher");
-        phi = manifest.phase("to-level-set",
-                             [&] { return levelSetFromVolume(*in.grid, o.iso, o.inside == "higher"); });
-    }
+    openvdb::FloatGrid::Ptr phi =
+        manifest.phase("to-level-set", [&] { return levelSetOf(in, o.iso, o.inside); });
     CF_CHECK(ConfigError, phi->hasUniformVoxels(), o.input,
              ": the level set has non-cubic voxels; resample it first");
     const double dx = phi->voxelSize()[0];

@@ -50,20 +50,6 @@ struct SmoothOptions {
     std::string out;
 };
 
-/// Scalar volume -> level set with cubic voxels (the evolvers need one dx).
-openvdb::FloatGrid::Ptr levelSetFromVolume(const openvdb::FloatGrid& volume, double iso,
-                                           bool insideHigher) {
-    openvdb::FloatGrid::Ptr ls = levelset::volumeToLevelSet(volume, iso, insideHigher);
-    if (ls->hasUniformVoxels()) return ls;
-    const openvdb::Vec3d vs = ls->voxelSize();
-    const double dx = std::min({vs[0], vs[1], vs[2]});
-    openvdb::FloatGrid::Ptr cubic = openvdb::FloatGrid::create(ls->background());
-    cubic->setTransform(openvdb::math::Transform::createLinearTransform(dx));
-    cubic->setGridClass(openvdb::GRID_LEVEL_SET);
-    openvdb::tools::resampleToMatch<openvdb::tools::BoxSampler>(*ls, *cubic);
-    return openvdb::tools::levelSetRebuild(*cubic, 0.0f, 3.0f);
-}
-
 void writeVdb(const fs::path& path, const openvdb::FloatGrid& grid,
               const levelset::StepStats& s, const std::string& method) {
     // A new grid (own name and metadata) sharing the tree, which writing does not modify.
@@ -116,14 +102,8 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     LoadedInput in = manifest.phase("load", [&] { return loadInput(source, o.grid, o.voxels); });
     if (!in.file.empty()) manifest.addInput(in.file, "input");
     manifest.setParameter("input_description", in.description);
-    openvdb::FloatGrid::Ptr phi = in.grid;
-    if (!in.isLevelSet) {
-        CF_CHECK(ConfigError, std::isfinite(o.iso), source,
-                 " is a scalar volume: give --iso V (and --inside lower|higher)");
-        phi = manifest.phase("to-level-set", [&] {
-            return levelSetFromVolume(*in.grid, o.iso, o.inside == "higher");
-        });
-    }
+    openvdb::FloatGrid::Ptr phi =
+        manifest.phase("to-level-set", [&] { return levelSetOf(in, o.iso, o.inside); });
 
     levelset::EvolverParams params;
     params.conductance = o.conductance;

@@ -2,9 +2,12 @@
 #include "experiments/common/inputs.h"
 
 #include <openvdb/io/File.h>
+#include <openvdb/tools/GridTransformer.h>
+#include <openvdb/tools/LevelSetRebuild.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <sstream>
 
 #include "curvature/util/error.h"
@@ -103,6 +106,25 @@ LoadedInput loadInput(const std::string& input, const std::string& gridName, int
             for (const auto& n : levelset::sceneNames()) s += (s.empty() ? "" : ", ") + n;
             return s;
         }(), ")]"));
+}
+
+openvdb::FloatGrid::Ptr levelSetOf(const LoadedInput& in, double iso, const std::string& inside) {
+    if (in.isLevelSet) return in.grid;
+    CF_CHECK(ConfigError, inside == "higher" || inside == "lower", "--inside '", inside,
+             "': expected lower or higher");
+    CF_CHECK(ConfigError, std::isfinite(iso), in.description,
+             " is a scalar volume: give --iso V (and --inside lower|higher)");
+    openvdb::FloatGrid::Ptr ls = levelset::volumeToLevelSet(*in.grid, iso, inside == "higher");
+    if (ls->hasUniformVoxels()) return ls;
+    const openvdb::Vec3d vs = ls->voxelSize();
+    const double dx = std::min({vs[0], vs[1], vs[2]});
+    openvdb::FloatGrid::Ptr cubic = openvdb::FloatGrid::create(ls->background());
+    cubic->setTransform(openvdb::math::Transform::createLinearTransform(dx));
+    cubic->setGridClass(openvdb::GRID_LEVEL_SET);
+    openvdb::tools::resampleToMatch<openvdb::tools::BoxSampler>(*ls, *cubic);
+    openvdb::FloatGrid::Ptr out = openvdb::tools::levelSetRebuild(*cubic, 0.0f, 3.0f);
+    out->setName(ls->getName());
+    return out;
 }
 
 }  // namespace curvflow::experiments

@@ -31,4 +31,11 @@ struct LoadedInput {
 LoadedInput loadInput(const std::string& input, const std::string& gridName = {},
                       int voxelsAcross = 128);
 
+/// @brief The level set an evolver runs on: a level-set input as it is; a scalar volume's
+/// isosurface `iso` (required: ConfigError when NaN) as a signed distance, resampled to cubic
+/// voxels of its smallest spacing when the scan's are not (the evolvers need one dx; the head
+/// CT's 0.96 x 0.96 x 1.5 mm slices keep their stair-steps). `inside`: "lower" | "higher".
+/// @throw ConfigError
+openvdb::FloatGrid::Ptr levelSetOf(const LoadedInput& input, double iso, const std::string& inside);
+
 }  // namespace curvflow::experiments

@@ -70,8 +70,9 @@ static bool teemLayoutMatches() {
 }
 
 TEST(KernelTeem, SameKernelsAsTeem) {
-    if (!teemParse()) GTEST_SKIP() << "libteem (Debian teem-apps) is not installed";
-    if (!teemLayoutMatches()) GTEST_SKIP() << "libteem is not Teem 1.12 (NrrdKernel layout differs)";
+    // scripts/install-deps installs teem-apps: a missing libteem is a failed setup, not a pass
+    if (!teemParse()) FAIL() << "libteem (Debian teem-apps) is not installed: run scripts/install-deps";
+    if (!teemLayoutMatches()) FAIL() << "libteem is not Teem 1.12 (NrrdKernel layout differs)";
     int compared = 0;
     for (const std::string& spec : registeredKernelSpecs()) {
         const Kernel1D k = Kernel1D::fromSpec(spec);
