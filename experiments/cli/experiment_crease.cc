@@ -202,7 +202,7 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
             const fs::path tmp = outDir / ".movie.tmp.mp4";
             const std::string cmd = "ffmpeg -y -loglevel error -framerate 10 -i " +
                                     shellQuote((framesDir / "%04d.png").string()) +
-                                    " -pix_fmt yuv420p -vf pad=ceil(iw/2)*2:ceil(ih/2)*2 " +
+                                    " -pix_fmt yuv420p -vf " + shellQuote("pad=ceil(iw/2)*2:ceil(ih/2)*2") + " " +
                                     shellQuote(tmp.string());
             if (runQuiet(cmd)) {
                 fs::rename(tmp, outDir / "movie.mp4");
@@ -273,6 +273,8 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     manifest.addOutput(outDir / "stats.csv");
     manifest.addOutput(outDir / "montage.png");
     manifest.addOutput(outDir / "report.txt");
+    if (!movie.empty()) manifest.addOutput(movie);
+    if (charts) manifest.addOutput(outDir / "crease.png");
     manifest.write(outDir);
     if (!global.quiet) std::cout << rep.str();
     // a diverged or collapsed run is a result, reported with its own status
