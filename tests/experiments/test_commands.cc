@@ -1,0 +1,109 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file tests/experiments/test_commands.cc
+/// @brief `curvflow smooth` and `curvflow render` end to end. smooth: outputs of a normal run, and a run past the
+/// fourth-order flow's stability bound, which is a result (status diverged, exit 2, every
+/// output still written), not a crash.
+#include <gtest/gtest.h>
+#include <openvdb/openvdb.h>
+#include <openvdb/io/File.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "curvature/util/atomic_file.h"
+#include "render/image_io.h"
+#include "tests/support/process.h"
+
+namespace fs = std::filesystem;
+using curvflow::readFile;
+using curvflow::test::runCurvflow;
+
+namespace {
+fs::path freshDir(const std::string& name) {
+    const fs::path p = fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    return p;
+}
+std::size_t lines(const fs::path& f) {
+    std::ifstream in(f);
+    std::string l;
+    std::size_t n = 0;
+    while (std::getline(in, l)) n += !l.empty();
+    return n;
+}
+}  // namespace
+
+TEST(SmoothCommand, SphereRunWritesLevelSetStatsAndManifest) {
+    const fs::path out = freshDir("curvflow-smooth");
+    const auto r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method mcf --iterations 3 "
+                               "--save-every 1 --out " + out.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(lines(out / "stats.csv"), 1u + 4u);  // header, the input, 3 iterations
+    ASSERT_TRUE(fs::exists(out / "final.vdb"));
+    openvdb::initialize();
+    openvdb::io::File file((out / "final.vdb").string());
+    file.open();
+    auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("surface"));
+    file.close();
+    ASSERT_TRUE(grid);
+    EXPECT_EQ(grid->getGridClass(), openvdb::GRID_LEVEL_SET);
+    // mean-curvature flow shrinks the sphere: the centre stays inside (negative)
+    EXPECT_LT(grid->tree().getValue(openvdb::Coord(0, 0, 0)), 0.0f);
+    for (int i = 1; i <= 3; ++i) {
+        char name[32];
+        std::snprintf(name, sizeof name, "snapshots/%04d.vdb", i);
+        EXPECT_TRUE(fs::exists(out / name)) << name;
+    }
+    const auto m = nlohmann::json::parse(readFile(out / "manifest.json"));
+    EXPECT_EQ(m["parameters"]["method"], "mcf");
+    EXPECT_EQ(m["parameters"]["dt-factor"], "0.9");  // a default, recorded
+    fs::remove_all(out);
+}
+
+TEST(SmoothCommand, FourthOrderPastItsBoundDivergesAsAResult) {
+    const fs::path out = freshDir("curvflow-smooth-diverge");
+    const auto r = runCurvflow("--quiet smooth --scene sphere,voxels=20,noise=0.3 --method fourth "
+                               "--dt-factor 4 --iterations 40 --out " + out.string());
+    EXPECT_EQ(r.exitCode, 2) << r.err;
+    ASSERT_TRUE(fs::exists(out / "manifest.json"));
+    const auto m = nlohmann::json::parse(readFile(out / "manifest.json"));
+    EXPECT_EQ(m["status"], "diverged") << m.dump();
+    EXPECT_TRUE(fs::exists(out / "stats.csv"));
+    fs::remove_all(out);
+}
+
+TEST(SmoothCommand, ExactlyOneSourceIsRequired) {
+    const auto r = runCurvflow("--quiet smooth --iterations 2 --out /tmp/never-written");
+    EXPECT_EQ(r.exitCode, 1);
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_FALSE(fs::exists("/tmp/never-written"));
+}
+
+// `curvflow render` end to end (its library is tested in tests/render): a sphere scene of
+// radius 1 rendered in surface mode; every hit pixel's total-curvature AOV is sqrt(2)/r.
+TEST(RenderCommand, SphereSurfaceFrameHasTheAnalyticTotalCurvature) {
+    const fs::path out = freshDir("curvflow-render");
+    fs::create_directories(out);
+    const auto r = runCurvflow("--quiet render --input scene:sphere,voxels=32 --mode surface "
+                               "--filters bspline3 --inside lower --size 40x40 --eye 0,0,5 "
+                               "--target 0,0,0 --aov total,depth --out " + (out / "f.exr").string() +
+                               " --png " + (out / "f.png").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_TRUE(fs::exists(out / "f.png"));
+    EXPECT_TRUE(fs::exists(out / "manifest.json"));
+    const auto img = curvflow::render::readExr(out / "f.exr");
+    ASSERT_TRUE(img.hasChannel("total"));
+    const auto& a = img.channel("A");
+    const auto& total = img.channel("total");
+    int hits = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        if (a[i] < 1.0f) continue;
+        ++hits;
+        EXPECT_NEAR(total[i], std::sqrt(2.0), 0.05) << "pixel " << i;
+    }
+    EXPECT_GT(hits, 100);
+    fs::remove_all(out);
+}
