@@ -29,6 +29,7 @@
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <openvdb/openvdb.h>
 
 #include <filesystem>
 #include <set>
@@ -78,6 +79,11 @@ bool isLevelsetStudyTask(const SweepTask& task);
 /// @brief Run one task of levelsetStudyTasks(): its rows go into `t`'s tables.
 /// @throw ConfigError for a task that is not one of ours
 void runLevelsetStudyTask(TaskContext& t);
+
+/// @brief Distance (world units) from `p` to the nearest sharp edge of the clean `csg` scene
+/// (levelset/scenes.h): its 12 box edges, two convex cap rims and two concave rims. The
+/// edge-retention measure splits the surface by it into edge and face zones.
+double csgEdgeDistance(const openvdb::Vec3d& p);
 
 /// @brief Charts (scripts/plots/levelset_convergence.py, scripts/plots/stability.py),
 /// `levelset_report.md` and manifest results (observed orders, drift, failure factors), made
