@@ -23,5 +23,8 @@ Command addBenchSmoothCommand(CLI::App& bench, const GlobalOptions& global);
 // Children of `curvflow experiment` (experiment_<name>.cc).
 Command addCreaseExperiment(CLI::App& experiment, const GlobalOptions& global);
 Command addUncertaintyExperiment(CLI::App& experiment, const GlobalOptions& global);
+Command addConvergenceExperiment(CLI::App& experiment, const GlobalOptions& global);
+Command addFiltersExperiment(CLI::App& experiment, const GlobalOptions& global);  // experiment_filters.cc
+Command addCollectExperiment(CLI::App& experiment, const GlobalOptions& global);  // sweeps
 
 }  // namespace curvflow::experiments

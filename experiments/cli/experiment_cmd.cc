@@ -5,8 +5,15 @@ namespace curvflow::experiments {
 
 Command addExperimentCommand(CLI::App& parent, const GlobalOptions& global) {
     CLI::App* app = parent.add_subcommand(
-        "experiment", "the paper's experiments: crease evolution (Fig. 10), uncertainty (Fig. 11)");
-    return makeGroup(app, {addCreaseExperiment(*app, global), addUncertaintyExperiment(*app, global)});
+        "experiment", "the paper's experiments (crease evolution, Fig. 10; uncertainty, Fig. 11) and the "
+        "studies (sweeps; collect merges their shards)");
+    return makeGroup(app, {
+                              addCreaseExperiment(*app, global),
+                              addUncertaintyExperiment(*app, global),
+                              addConvergenceExperiment(*app, global),
+                              addFiltersExperiment(*app, global),
+                              addCollectExperiment(*app, global),
+                          });
 }
 
 }  // namespace curvflow::experiments

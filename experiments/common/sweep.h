@@ -66,7 +66,6 @@ public:
     CsvRow& operator<<(double v);
     CsvRow& operator<<(float v) { return *this << static_cast<double>(v); }
     CsvRow& operator<<(int v) { return *this << static_cast<std::int64_t>(v); }
-    CsvRow& operator<<(long v) { return *this << static_cast<std::int64_t>(v); }
     CsvRow& operator<<(long long v) { return *this << static_cast<std::int64_t>(v); }
     CsvRow& operator<<(unsigned v) { return *this << static_cast<std::int64_t>(v); }
     CsvRow& operator<<(unsigned long v) { return *this << static_cast<std::int64_t>(v); }
