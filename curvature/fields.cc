@@ -224,6 +224,137 @@ FieldSample Polynomial::eval(const Eigen::Vector3d& x) const {
 
 // ---- transforms and sampling ----
 
+// ---- Quadratic patches (Fig. 8) ----
+
+QuadraticPatches::QuadraticPatches(int n, double maxCurvature, double pitch, double core)
+    : mN(n), mK(maxCurvature), mPitch(pitch), mCore(core) {
+    CF_CHECK(ConfigError, n >= 1 && n <= 64, "patches: n must be in [1, 64], got ", n);
+    CF_CHECK(ConfigError, std::isfinite(maxCurvature), "patches: curvature must be finite");
+    CF_CHECK(ConfigError, std::isfinite(pitch) && pitch > 0.0,
+             "patches: pitch must be positive, got ", pitch);
+    CF_CHECK(ConfigError, core > 0.0 && core < 0.5 * pitch,
+             "patches: core half-width must be in (0, pitch/2), got ", core);
+    const double c = mCore, g = mPitch - 2.0 * mCore;
+    // Cubic Hermite slope from (v0, m0) to (v1, m1) over a gutter of width g.
+    auto gutter = [g](double x0, double v0, double m0, double v1, double m1) {
+        Piece p;
+        p.x0 = x0;
+        p.d[0] = v0;
+        p.d[1] = m0;
+        p.d[2] = (3.0 * (v1 - v0) - (2.0 * m0 + m1) * g) / (g * g);
+        p.d[3] = (-2.0 * (v1 - v0) + (m0 + m1) * g) / (g * g * g);
+        return p;
+    };
+    std::vector<double> widths;
+    const double first = center(0, 0).x();
+    mPieces.push_back(gutter(first - c - g, 0.0, 0.0, curvature(0) * c, -curvature(0)));
+    widths.push_back(g);
+    for (int i = 0; i < n; ++i) {
+        const double xi = first + i * mPitch, ki = curvature(i);
+        Piece core;  // X' = -k (x - xi) = k c - k s from xi - c
+        core.x0 = xi - c;
+        core.d[0] = ki * c;
+        core.d[1] = -ki;
+        mPieces.push_back(core);
+        widths.push_back(2.0 * c);
+        if (i + 1 < n) {
+            const double kn = curvature(i + 1);
+            mPieces.push_back(gutter(xi + c, -ki * c, -ki, kn * c, -kn));
+        } else {
+            mPieces.push_back(gutter(xi + c, -ki * c, -ki, 0.0, 0.0));
+        }
+        widths.push_back(g);
+    }
+    Piece flat;
+    flat.x0 = mPieces.back().x0 + g;
+    mPieces.push_back(flat);
+    widths.push_back(0.0);
+    for (std::size_t k = 0; k + 1 < mPieces.size(); ++k) {  // integrate X piece by piece
+        const Piece& p = mPieces[k];
+        const double s = widths[k];
+        mPieces[k + 1].h0 = p.h0 + s * (p.d[0] + s * (p.d[1] / 2 + s * (p.d[2] / 3 + s * p.d[3] / 4)));
+    }
+    // Centre the heights on zero and bound |X'| (dense samples, 1 % margin) for L.
+    auto [lo, hi] = heightRange();
+    const double shift = 0.25 * (lo + hi);  // heightRange is of X + Y = 2 X
+    for (Piece& p : mPieces) p.h0 -= shift;
+    double maxSlope = 0.0;
+    for (std::size_t k = 0; k + 1 < mPieces.size(); ++k) {
+        for (int q = 0; q <= 256; ++q) {
+            double v, d1, d2;
+            profile(mPieces[k].x0 + widths[k] * q / 256.0, v, d1, d2);
+            maxSlope = std::max(maxSlope, std::abs(d1));
+        }
+    }
+    maxSlope *= 1.01;
+    mScale = 1.0 / std::sqrt(1.0 + 2.0 * maxSlope * maxSlope);
+}
+
+double QuadraticPatches::curvature(int i) const {
+    return mN == 1 ? mK : -mK + 2.0 * mK * i / (mN - 1);
+}
+
+Eigen::Vector3d QuadraticPatches::center(int i, int j) const {
+    const double half = 0.5 * (mN - 1);
+    const double x = (i - half) * mPitch, y = (j - half) * mPitch;
+    if (mPieces.empty()) return {x, y, 0.0};  // during construction
+    double vx, vy, d1, d2;
+    profile(x, vx, d1, d2);
+    profile(y, vy, d1, d2);
+    return {x, y, vx + vy};
+}
+
+double QuadraticPatches::halfExtent() const { return 0.5 * (mN + 1) * mPitch - mCore; }
+
+void QuadraticPatches::profile(double x, double& v, double& d1, double& d2) const {
+    if (mPieces.empty() || x < mPieces.front().x0) {
+        v = mPieces.empty() ? 0.0 : mPieces.front().h0;
+        d1 = d2 = 0.0;
+        return;
+    }
+    auto it = std::upper_bound(mPieces.begin(), mPieces.end(), x,
+                               [](double a, const Piece& p) { return a < p.x0; });
+    const Piece& p = *(it - 1);
+    const double s = x - p.x0;
+    const double* d = p.d;
+    v = p.h0 + s * (d[0] + s * (d[1] / 2 + s * (d[2] / 3 + s * d[3] / 4)));
+    d1 = d[0] + s * (d[1] + s * (d[2] + s * d[3]));
+    d2 = d[1] + s * (2.0 * d[2] + s * 3.0 * d[3]);
+}
+
+std::pair<double, double> QuadraticPatches::heightRange() const {
+    double lo = 0.0, hi = 0.0;
+    bool first = true;
+    const double e = halfExtent();
+    for (int q = 0; q <= 8192; ++q) {
+        double v, d1, d2;
+        profile(-e + 2.0 * e * q / 8192.0, v, d1, d2);
+        lo = first ? v : std::min(lo, v);
+        hi = first ? v : std::max(hi, v);
+        first = false;
+    }
+    return {2.0 * lo, 2.0 * hi};
+}
+
+double QuadraticPatches::value(const Eigen::Vector3d& x) const {
+    double vx, vy, d1, d2;
+    profile(x[0], vx, d1, d2);
+    profile(x[1], vy, d1, d2);
+    return mScale * (x[2] - vx - vy);
+}
+
+FieldSample QuadraticPatches::eval(const Eigen::Vector3d& x) const {
+    double vx, dx1, dx2, vy, dy1, dy2;
+    profile(x[0], vx, dx1, dx2);
+    profile(x[1], vy, dy1, dy2);
+    FieldSample s;
+    s.value = mScale * (x[2] - vx - vy);
+    s.gradient = mScale * Eigen::Vector3d(-dx1, -dy1, 1.0);
+    s.hessian(0, 0) = -mScale * dx2;
+    s.hessian(1, 1) = -mScale * dy2;
+    return s;
+}
+
 openvdb::math::Transform::Ptr makeTransform(const Eigen::Matrix3d& A, const Eigen::Vector3d& t) {
     CF_CHECK(ConfigError, A.allFinite() && t.allFinite() && std::abs(A.determinant()) > 0.0,
              "index-to-world map is singular or not finite");

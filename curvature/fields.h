@@ -17,6 +17,8 @@
 #include <array>
 #include <memory>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace curvflow::curvature {
 
@@ -124,6 +126,55 @@ public:
 private:
     static int index(int i, int j, int k) { return (i * 5 + j) * 5 + k; }
     std::array<double, 125> mCoef;
+};
+
+/// @brief Fig. 8's test surface: an n x n grid of quadratic patches, the zero set of
+/// f = (z - X(x) - Y(y)) / L, a height field z = X(x) + Y(y) (an "egg crate").
+///
+/// Patch (i, j) (0 <= i, j < n) is centred at (c_i, c_j, h_ij) with c_i = (i - (n-1)/2) pitch;
+/// inside its core |x - c_i|, |y - c_j| <= core the height is exactly
+/// h_ij - (kappa_i (x - c_i)^2 + kappa_j (y - c_j)^2) / 2, kappa_i = -K + 2 K i / (n - 1), so
+/// the gradient at the centre is vertical and the principal curvatures there are exactly
+/// kappa_i and kappa_j (positive = convex towards +z, like a sphere SDF with Inside::Lower:
+/// domes positive, bowls negative, saddles mixed, cylinders and the flat patch with zeros).
+/// Away from the centre the curvature is that of the graph (it drifts by the slope, at most
+/// K core). Between cores the 1D slope X' is the cubic Hermite blend of the neighbouring
+/// cores' slopes over a gutter of width pitch - 2 core (X is C2: value, gradient and Hessian
+/// continuous and exact everywhere); beyond the outer gutters the surface is flat.
+/// L = sqrt(1 + 2 max|X'|^2) makes |grad f| <= 1, so |f| never exceeds the distance to the
+/// surface (safe for sphere tracing); grad f points up (+z: outside, Inside::Lower).
+class QuadraticPatches : public Field {
+public:
+    /// @throw ConfigError unless n >= 1, K finite, pitch > 0, 0 < core < pitch / 2
+    QuadraticPatches(int n = 5, double maxCurvature = 1.0, double pitch = 1.0, double core = 0.3);
+    FieldSample eval(const Eigen::Vector3d& x) const override;
+    double value(const Eigen::Vector3d& x) const override;
+    std::string name() const override { return "patches"; }
+
+    int count() const { return mN; }
+    double pitch() const { return mPitch; }
+    double core() const { return mCore; }
+    /// @brief kappa_i: the patch's curvature along x (column i) or y (row j).
+    double curvature(int i) const;
+    /// @brief The point of patch (i, j) where its curvatures are exactly (kappa_i, kappa_j).
+    Eigen::Vector3d center(int i, int j) const;
+    /// @brief Half-width of the non-flat part in x and y: (n + 1) pitch / 2 - core.
+    double halfExtent() const;
+    /// @brief Lowest and highest height of the surface.
+    std::pair<double, double> heightRange() const;
+
+private:
+    /// One polynomial piece of the 1D slope X'(s) = d0 + d1 s + d2 s^2 + d3 s^3, s = x - x0.
+    struct Piece {
+        double x0 = 0.0, h0 = 0.0;
+        double d[4] = {0, 0, 0, 0};
+    };
+    /// X, X', X'' at x.
+    void profile(double x, double& v, double& d1, double& d2) const;
+
+    int mN;
+    double mK, mPitch, mCore, mScale = 1.0;
+    std::vector<Piece> mPieces;  ///< sorted by x0; X' = 0 and X = h0 of the last before them
 };
 
 /// @brief The affine map xWorld = A xIndex + t as an OpenVDB transform (simplified to a

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "curvature/fields.h"
 #include "curvature/util/error.h"
 #include "curvature/volume_io.h"
 #include "levelset/scenes.h"
@@ -66,12 +67,64 @@ LoadedInput loadVdb(const fs::path& path, const std::string& gridName) {
     return in;
 }
 
+/// `scene:patches[,n=5,k=1,pitch=1,core=0.3,voxels=N]`: curvature::QuadraticPatches (Fig. 8)
+/// sampled as a narrow band (3 voxels each side) with N voxels across its non-flat extent.
+LoadedInput loadPatches(const std::string& spec, int voxelsAcross) {
+    int n = 5, voxels = voxelsAcross;
+    double k = 1.0, pitch = 1.0, core = 0.3;
+    std::stringstream ss(spec);
+    std::string item;
+    std::getline(ss, item, ',');  // "patches"
+    while (std::getline(ss, item, ',')) {
+        const auto eq = item.find('=');
+        CF_CHECK(ConfigError, eq != std::string::npos, "scene:", spec, ": '", item,
+                 "' is not key=value (keys: n, k, pitch, core, voxels)");
+        const std::string key = item.substr(0, eq), val = item.substr(eq + 1);
+        std::size_t used = 0;
+        double v = 0.0;
+        try {
+            v = std::stod(val, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        CF_CHECK(ConfigError, used == val.size() && !val.empty(), "scene:", spec, ": ", key,
+                 "='", val, "' is not a number");
+        if (key == "n") n = static_cast<int>(v);
+        else if (key == "k") k = v;
+        else if (key == "pitch") pitch = v;
+        else if (key == "core") core = v;
+        else if (key == "voxels") voxels = static_cast<int>(v);
+        else throw ConfigError(detail::concat("scene:", spec, ": unknown key '", key,
+                                              "' (keys: n, k, pitch, core, voxels)"));
+    }
+    CF_CHECK(ConfigError, voxels >= 8 && voxels <= 4096, "scene:", spec,
+             ": voxels must be in [8, 4096], got ", voxels);
+    const curvature::QuadraticPatches field(n, k, pitch, core);
+    const double e = field.halfExtent(), dx = 2.0 * e / voxels;
+    const auto [zlo, zhi] = field.heightRange();
+    const int m = static_cast<int>(std::ceil(e / dx)) + 1;
+    const openvdb::CoordBBox box(
+        openvdb::Coord(-m, -m, static_cast<int>(std::floor(zlo / dx)) - 4),
+        openvdb::Coord(m, m, static_cast<int>(std::ceil(zhi / dx)) + 4));
+    curvature::SampleOptions so;
+    so.bandWidth = 3.0 * dx;
+    so.gridName = "patches";
+    LoadedInput in;
+    in.grid = curvature::sampleField(field, *openvdb::math::Transform::createLinearTransform(dx),
+                                     box, so);
+    in.isLevelSet = true;
+    in.description = detail::concat("scene patches n=", n, " k=", k, " pitch=", pitch,
+                                    " core=", core, " voxels=", voxels);
+    return in;
+}
+
 }  // namespace
 
 LoadedInput loadInput(const std::string& input, const std::string& gridName, int voxelsAcross) {
     CF_CHECK(ConfigError, !input.empty(), "no input given");
     if (input.rfind("scene:", 0) == 0) {
         const std::string spec = input.substr(6);
+        if (spec == "patches" || spec.rfind("patches,", 0) == 0) return loadPatches(spec, voxelsAcross);
         LoadedInput in;
         in.grid = levelset::makeScene(spec);
         in.isLevelSet = true;
