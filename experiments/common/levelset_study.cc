@@ -182,6 +182,9 @@ void runMcf(TaskContext& t) {
                                                                std::to_string(voxels)), ep);
     const double dx = e->grid().voxelSize()[0];
     const double r0 = meanRadius(e->grid());
+    const levelset::StepStats s0 = e->measure();
+    const double r0Volume = std::cbrt(3.0 * s0.volume / (4.0 * M_PI));
+    const double r0Area = std::sqrt(s0.area / (4.0 * M_PI));
     levelset::StopRules rules;
     rules.maxIterations = 0;
     rules.maxTime = T;
@@ -193,6 +196,7 @@ void runMcf(TaskContext& t) {
     t.addRow(kMcfTable, CsvRow() << voxels << dx << e->time() << r.iterations << e->dt()
                                  << exact << rMean << rVolume << rArea << (rMean - exact)
                                  << (rVolume - exact) << (rArea - exact) << (r0 - 1.0)
+                                 << (r0Volume - 1.0) << (r0Area - 1.0)
                                  << std::string(levelset::runStatusName(r.status))
                                  << perIteration(r) << r.seconds);
 }
@@ -258,14 +262,16 @@ void runStability(TaskContext& t) {
     levelset::StopRules rules;
     rules.maxIterations = p.at("iterations").get<int>();
     rules.energyGrowthTolerance = p.at("energy_growth").get<double>();
-    double e0 = 0.0, eMax = 0.0, maxChange = 0.0;
+    double e0 = 0.0, eMax = 0.0, eMin = 0.0, rise = 1.0, maxChange = 0.0;
     int firstRise = -1;  // first iteration whose energy exceeds the input's
     const levelset::RunResult r =
         levelset::run(*e, rules, [&](const openvdb::FloatGrid&, const levelset::StepStats& s) {
             if (s.iteration == 0) {
-                e0 = eMax = s.energy;
+                e0 = eMax = eMin = s.energy;
             } else if (s.finite) {
                 eMax = std::max(eMax, s.energy);
+                rise = std::max(rise, s.energy / eMin);  // what run() tests, against 1 + tol
+                eMin = std::min(eMin, s.energy);
                 if (firstRise < 0 && s.energy > e0) firstRise = s.iteration;
                 if (std::isfinite(s.maxChangeVoxels))
                     maxChange = std::max(maxChange, s.maxChangeVoxels);
@@ -278,10 +284,11 @@ void runStability(TaskContext& t) {
             ? (r.last.volume - r.initial.volume) / r.initial.volume
             : std::nan("");
     t.addRow(kStabilityTable,
-             CsvRow() << method << ep.dtFactor << e->stableDt() << e->dt() << r.iterations
+             CsvRow() << method << p.at("scene").get<std::string>() << ep.dtFactor
+                      << e->stableDt() << e->dt() << r.iterations
                       << std::string(levelset::runStatusName(r.status)) << r.reason << bounded
                       << (bounded ? -1 : r.last.iteration) << firstRise << e0
-                      << (r.last.finite ? r.last.energy : std::nan("")) << eMax / e0
+                      << (r.last.finite ? r.last.energy : std::nan("")) << eMax / e0 << rise
                       << maxChange << volumeChange << perIteration(r));
 }
 
@@ -332,7 +339,7 @@ std::vector<SweepTable> levelsetStudyTables() {
         {kMcfTable,
          {"voxels", "dx", "time", "iterations", "dt", "radius_exact", "radius_mean",
           "radius_volume", "radius_area", "error_mean", "error_volume", "error_area",
-          "initial_error_mean", "status", "seconds_per_iteration", "seconds"},
+          "initial_error_mean", "initial_error_volume", "initial_error_area", "status", "seconds_per_iteration", "seconds"},
          {"seconds_per_iteration", "seconds"}},
         {kDriftTable,
          {"voxels", "dx", "iterations", "time", "radius_initial", "radius_final",
@@ -347,9 +354,9 @@ std::vector<SweepTable> levelsetStudyTables() {
           "seconds_per_iteration", "seconds"},
          {"seconds_per_iteration", "seconds"}},
         {kStabilityTable,
-         {"method", "factor", "stable_dt", "dt", "iterations", "status", "reason", "bounded",
-          "failed_at", "first_energy_rise", "energy_initial", "energy_final",
-          "energy_max_ratio", "max_change_voxels", "volume_change", "seconds_per_iteration"},
+         {"method", "scene", "factor", "stable_dt", "dt", "iterations", "status", "reason",
+          "bounded", "failed_at", "first_energy_rise", "energy_initial", "energy_final",
+          "energy_max_ratio", "energy_rise", "max_change_voxels", "volume_change", "seconds_per_iteration"},
          {"seconds_per_iteration"}},
     };
 }
@@ -599,7 +606,9 @@ void finishLevelsetStudy(const fs::path& dir, const json& parameters, Manifest& 
     if (hasRows(stabCsv)) {
         const CsvTable s = readCsv(stabCsv);
         md << "## Stability: dt = factor x stableDt()\n\n"
-           << "| method | factor | dt | status | reason | max energy / initial |\n"
+           << "Energy rise: the largest ratio of the energy to its running minimum (the "
+              "run is diverged when it exceeds 1 + --stability-energy-growth).\n\n"
+           << "| method | factor | dt | status | reason | largest energy rise |\n"
            << "|---|---|---|---|---|---|\n";
         std::map<std::string, std::pair<double, double>> limits;  // largest ok, smallest not
         std::vector<std::string> methods;
@@ -617,7 +626,7 @@ void finishLevelsetStudy(const fs::path& dir, const json& parameters, Manifest& 
             }
             md << "| " << m << " | " << num(f) << " | " << num(s.number(i, "dt")) << " | "
                << s.text(i, "status") << " | " << s.text(i, "reason") << " | "
-               << num(s.number(i, "energy_max_ratio")) << " |\n";
+               << num(s.number(i, "energy_rise")) << " |\n";
         }
         md << "\n";
         for (const std::string& m : methods) {

@@ -54,8 +54,8 @@ struct LevelsetStudyOptions {
     int edgeSeed = 5;                ///< csg noise seed
     int edgeIterations = 40;         ///< iterations of the edge-retention runs
     std::string stabilityMethods = "mcf,iso,aniso,fourth";
-    std::string stabilityFactors = "0.25,0.5,1,1.5,2,4";
-    int stabilityIterations = 30;    ///< iterations of each stability run
+    std::string stabilityFactors = "0.25,0.5,1,1.5,2,3,4,6,8";
+    int stabilityIterations = 40;    ///< iterations of each stability run
     std::string stabilityScene = "sphere,voxels=32,noise=0.3,seed=1";
     double stabilityEnergyGrowth = 1.0;  ///< diverged when energy > (1 + this) x its minimum
 
