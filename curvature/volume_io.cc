@@ -9,6 +9,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <cstdint>
@@ -95,6 +96,23 @@ std::vector<double> parseNumbers(const fs::path& file, const std::string& field,
     }
     return out;
 }
+
+/// The one number of a single-valued field, finite and within [lo, hi].
+double singleNumber(const fs::path& file, const std::string& field, const std::string& value,
+                    double lo, double hi) {
+    const std::vector<double> v = parseNumbers(file, field, value);
+    if (v.size() != 1 || !std::isfinite(v[0]) || v[0] < lo || v[0] > hi) {
+        fail(file, detail::concat("field '", field, "': '", value, "' must be one number in [",
+                                  lo, ", ", hi, "]"));
+    }
+    return v[0];
+}
+
+/// Largest number of values an array may hold (2^31: 16 GiB as doubles) and largest size of
+/// one axis; checked before anything is allocated, so an absurd header is an error, not a
+/// std::bad_alloc.
+constexpr std::size_t kMaxElements = std::size_t(1) << 31;
+constexpr double kMaxAxisSize = double(1 << 30);
 
 /// "(1,0,0) none (0,0,1.5)" -> per axis vectors (empty for none).
 std::vector<std::vector<double>> parseVectors(const fs::path& file, const std::string& field,
@@ -196,11 +214,18 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
                                           "float double)"));
             }
         } else if (field == "sizes") {
+            std::size_t total = 1;
             for (double v : parseNumbers(file, field, value)) {
                 if (!(v >= 1) || v != std::floor(v)) {
                     fail(file, detail::concat("sizes: '", value, "' must be positive integers"));
                 }
+                if (v > kMaxAxisSize || double(total) * v > double(kMaxElements)) {
+                    fail(file, detail::concat("sizes: '", value, "' is too large (more than ",
+                                              kMaxElements, " values) [hint: a corrupt "
+                                              "header?]"));
+                }
                 h.sizes.push_back(static_cast<std::size_t>(v));
+                total *= h.sizes.back();
             }
         } else if (field == "encoding") {
             const std::string e = lower(value);
@@ -224,7 +249,7 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
             const std::string ls = lower(value);
             if (ls.find("time") != std::string::npos) h.spaceDimension = 4;
         } else if (field == "space dimension") {
-            h.spaceDimension = static_cast<int>(std::lround(parseNumbers(file, field, value).at(0)));
+            h.spaceDimension = static_cast<int>(singleNumber(file, field, value, 1, 16));
         } else if (field == "space directions") {
             h.spaceDirections = parseVectors(file, field, value);
         } else if (field == "space origin") {
@@ -238,9 +263,9 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
         } else if (field == "axis mins" || field == "axismins") {
             h.axisMins = parseNumbers(file, field, value);
         } else if (field == "line skip" || field == "lineskip") {
-            h.lineSkip = std::lround(parseNumbers(file, field, value).at(0));
+            h.lineSkip = std::lround(singleNumber(file, field, value, 0, 1e15));
         } else if (field == "byte skip" || field == "byteskip") {
-            h.byteSkip = std::lround(parseNumbers(file, field, value).at(0));
+            h.byteSkip = std::lround(singleNumber(file, field, value, -1, 1e15));
         } else if (field == "data file" || field == "datafile") {
             dataFileSpec = value;
             if (lower(trim(value)).rfind("list", 0) == 0) listMode = true;
@@ -249,7 +274,7 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
     if (h.type.empty()) fail(file, "missing required field 'type'");
     if (h.sizes.empty()) fail(file, "missing required field 'sizes'");
     if (h.fields.count("dimension")) {
-        const double dim = parseNumbers(file, "dimension", h.fields["dimension"]).at(0);
+        const double dim = singleNumber(file, "dimension", h.fields["dimension"], 1, 64);
         if (static_cast<std::size_t>(dim) != h.sizes.size()) {
             fail(file, detail::concat("dimension ", dim, " but ", h.sizes.size(), " sizes"));
         }
@@ -272,19 +297,50 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
     if (listMode) {
         for (const std::string& f : listFiles) h.dataFiles.push_back(resolve(f));
         if (h.dataFiles.empty()) fail(file, "'data file: LIST' names no files");
+        if (h.dataFiles.size() > h.elementCount()) {
+            fail(file, detail::concat("data file: LIST names ", h.dataFiles.size(),
+                                      " files for ", h.elementCount(), " values"));
+        }
     } else if (!dataFileSpec.empty()) {
         std::istringstream is(dataFileSpec);
         std::vector<std::string> tok;
         for (std::string t; is >> t;) tok.push_back(t);
         if (tok.size() >= 4 && tok[0].find('%') != std::string::npos) {
             // data file: FORMAT MIN MAX STEP [SUBDIM]
-            const long lo = std::stol(tok[1]), hi = std::stol(tok[2]), step = std::stol(tok[3]);
+            // the format must hold exactly one integer conversion (%d, %03d, %i, %u, ...)
+            const std::string& f = tok[0];
+            std::size_t conversions = 0;
+            for (std::size_t c = 0; c < f.size(); ++c) {
+                if (f[c] != '%') continue;
+                if (c + 1 < f.size() && f[c + 1] == '%') { ++c; continue; }
+                std::size_t d = c + 1;
+                while (d < f.size() && std::isdigit(static_cast<unsigned char>(f[d]))) ++d;
+                if (d >= f.size() || (f[d] != 'd' && f[d] != 'i' && f[d] != 'u') || d - c > 4) {
+                    fail(file, detail::concat("data file: format '", f, "' must hold one "
+                                              "integer conversion such as %03d"));
+                }
+                ++conversions;
+                c = d;
+            }
+            if (conversions != 1) {
+                fail(file, detail::concat("data file: format '", f, "' must hold exactly one "
+                                          "integer conversion such as %03d"));
+            }
+            const double range = 1e9;
+            const long lo = std::lround(singleNumber(file, "data file min", tok[1], -range, range));
+            const long hi = std::lround(singleNumber(file, "data file max", tok[2], -range, range));
+            const long step = std::lround(singleNumber(file, "data file step", tok[3], -range, range));
             if (step == 0 || (hi - lo) / step < 0) {
                 fail(file, detail::concat("data file: bad range '", dataFileSpec, "'"));
             }
+            const std::size_t nFiles = static_cast<std::size_t>((hi - lo) / step) + 1;
+            if (nFiles > h.elementCount()) {
+                fail(file, detail::concat("data file: ", nFiles, " files for ", h.elementCount(),
+                                          " values"));
+            }
             for (long i = lo; step > 0 ? i <= hi : i >= hi; i += step) {
                 char buf[4096];
-                std::snprintf(buf, sizeof buf, tok[0].c_str(), static_cast<int>(i));
+                std::snprintf(buf, sizeof buf, f.c_str(), static_cast<int>(i));
                 h.dataFiles.push_back(resolve(buf));
             }
         } else {
@@ -297,7 +353,8 @@ NrrdHeader parseHeader(const fs::path& file, const std::string& text, std::size_
 }
 
 /// Inflate gzip / zlib data (concatenated members allowed).
-std::string gunzip(const fs::path& file, const char* data, std::size_t size) {
+/// Stops once `limit` bytes are out (the rest is not needed), so a gzip bomb costs nothing.
+std::string gunzip(const fs::path& file, const char* data, std::size_t size, std::size_t limit) {
     std::string out;
     z_stream zs{};
     if (inflateInit2(&zs, 15 + 32) != Z_OK) fail(file, "zlib inflateInit failed");
@@ -309,6 +366,7 @@ std::string gunzip(const fs::path& file, const char* data, std::size_t size) {
         zs.avail_out = sizeof buf;
         const int rc = inflate(&zs, Z_NO_FLUSH);
         out.append(buf, sizeof buf - zs.avail_out);
+        if (out.size() >= limit) break;
         if (rc == Z_STREAM_END) {
             if (zs.avail_in == 0) break;
             inflateReset(&zs);  // another gzip member follows
@@ -411,11 +469,13 @@ void decodeChunk(const fs::path& file, const NrrdHeader& h, const std::string& c
         return;
     }
     // gzip: line skip before, byte skip after decompression
-    const std::string raw = gunzip(file, contents.data() + pos, contents.size() - pos);
-    std::size_t start = 0;
     if (h.byteSkip == -1) {
         fail(file, "byte skip -1 is only allowed with raw encoding");
     }
+    if (pos > contents.size()) pos = contents.size();
+    const std::string raw = gunzip(file, contents.data() + pos, contents.size() - pos,
+                                   need + static_cast<std::size_t>(h.byteSkip));
+    std::size_t start = 0;
     start = static_cast<std::size_t>(std::max(0L, h.byteSkip));
     if (start > raw.size() || raw.size() - start < need) {
         fail(file, detail::concat("decompressed data is ", raw.size(), " bytes, need ",
@@ -459,6 +519,25 @@ void affineOf(const fs::path& file, const NrrdHeader& h, const int axes[3], Eige
     }
 }
 
+/// Refuse, before anything is allocated, a header that claims more values than `available`
+/// bytes of data could hold (raw: exactly; gzip: zlib's best ratio is about 1032:1; ascii:
+/// at least one character per value).
+void checkDataFits(const fs::path& file, const NrrdHeader& h, std::size_t count,
+                   std::size_t available) {
+    const double need = double(count) * typeSize(h.type);
+    double capacity = double(available);
+    if (h.encoding == "gzip") capacity = 1100.0 * double(available) + 65536.0;
+    if (h.encoding == "ascii") capacity = double(available) * typeSize(h.type);
+    if (need > capacity) {
+        fail(file, detail::concat("the header claims ", count, " values (sizes", [&] {
+                                      std::string s;
+                                      for (std::size_t v : h.sizes) s += " " + std::to_string(v);
+                                      return s;
+                                  }(), ") but the data is only ", available, " bytes (",
+                                  h.encoding, ") [hint: truncated file or wrong sizes]"));
+    }
+}
+
 }  // namespace
 
 std::size_t NrrdHeader::elementCount() const {
@@ -491,7 +570,27 @@ NrrdArray readNrrdArray(const fs::path& path) {
     a.header = parseHeader(path, contents, offset);
     const NrrdHeader& h = a.header;
     const std::size_t count = h.elementCount();
-    a.data.resize(count);
+    std::size_t available = 0;
+    if (h.dataFiles.empty()) {
+        available = contents.size() - std::min(offset, contents.size());
+    } else {
+        for (const fs::path& df : h.dataFiles) {
+            std::error_code ec;
+            if (!fs::is_regular_file(df, ec)) {
+                fail(path, detail::concat("cannot read its data file '", df.string(), "' (",
+                                          fs::exists(df, ec) ? "not a regular file" : "missing",
+                                          ") [hint: detached data is relative to the header's "
+                                          "folder]"));
+            }
+            available += static_cast<std::size_t>(fs::file_size(df, ec));
+        }
+    }
+    checkDataFits(path, h, count, available);
+    try {
+        a.data.resize(count);
+    } catch (const std::bad_alloc&) {
+        fail(path, detail::concat("not enough memory for ", count, " values"));
+    }
     if (h.dataFiles.empty()) {
         decodeChunk(path, h, contents, offset, count, a.data.data());
         return a;
@@ -515,36 +614,38 @@ NrrdArray readNrrdArray(const fs::path& path) {
     return a;
 }
 
-NrrdVolume readNrrdVolume(const fs::path& path) {
-    NrrdArray a = readNrrdArray(path);
-    NrrdVolume vol;
-    vol.header = a.header;
-    const NrrdHeader& h = vol.header;
-    int axes[3];
-    if (h.sizes.size() == 3) {
-        axes[0] = 0; axes[1] = 1; axes[2] = 2;
-    } else if (h.sizes.size() == 4 && h.sizes[0] == 1) {
-        axes[0] = 1; axes[1] = 2; axes[2] = 3;
-    } else {
-        fail(path, detail::concat("a scalar volume needs dimension 3 (or 4 with a first axis of "
-                                  "size 1), got ", h.sizes.size(), " axes [hint: `unu slice` or "
-                                  "`unu axdelete` the extra axes]"));
+openvdb::FloatGrid::Ptr denseVolumeGrid(const std::vector<double>& values,
+                                        const std::array<std::size_t, 3>& sizes,
+                                        const Eigen::Matrix3d& A, const Eigen::Vector3d& t,
+                                        const std::string& source, const std::string& name,
+                                        double* minValue, double* maxValue) {
+    for (std::size_t s : sizes) {
+        if (s < 1 || s > (std::size_t(1) << 30)) {
+            throw IoError(detail::concat(source, ": axis size ", s, " out of range [1, 2^30]"));
+        }
     }
-    const int nx = static_cast<int>(h.sizes[axes[0]]), ny = static_cast<int>(h.sizes[axes[1]]),
-              nz = static_cast<int>(h.sizes[axes[2]]);
-    affineOf(path, h, axes, vol.worldFromIndexLinear, vol.worldOrigin);
+    if (values.size() != sizes[0] * sizes[1] * sizes[2]) {
+        throw IoError(detail::concat(source, ": ", values.size(), " values for ", sizes[0], " x ",
+                                     sizes[1], " x ", sizes[2], " voxels"));
+    }
+    if (!A.allFinite() || !t.allFinite() || !(std::abs(A.determinant()) > 0.0)) {
+        throw IoError(source + ": the index-to-world map is singular or not finite");
+    }
+    const int nx = static_cast<int>(sizes[0]), ny = static_cast<int>(sizes[1]),
+              nz = static_cast<int>(sizes[2]);
+    double lo = 0.0, hi = 0.0;
 
     // min, max, background = mean of the boundary voxels
-    const std::vector<double>& d = a.data;
+    const std::vector<double>& d = values;
     auto at = [&](int i, int j, int k) {
         return d[(static_cast<std::size_t>(k) * ny + j) * nx + i];
     };
-    vol.minValue = std::numeric_limits<double>::infinity();
-    vol.maxValue = -vol.minValue;
+    lo = std::numeric_limits<double>::infinity();
+    hi = -lo;
     for (double v : d) {
-        if (!std::isfinite(v)) fail(path, "data contains NaN or infinity");
-        vol.minValue = std::min(vol.minValue, v);
-        vol.maxValue = std::max(vol.maxValue, v);
+        if (!std::isfinite(v)) throw IoError(source + ": data contains NaN or infinity");
+        lo = std::min(lo, v);
+        hi = std::max(hi, v);
     }
     double edgeSum = 0.0;
     std::size_t edgeCount = 0;
@@ -593,16 +694,41 @@ NrrdVolume readNrrdVolume(const fs::path& path) {
 
     openvdb::math::Mat4d m = openvdb::math::Mat4d::identity();  // row-vector: w = i * m
     for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) m(c, r) = vol.worldFromIndexLinear(r, c);
-        m(3, r) = vol.worldOrigin[r];
+        for (int c = 0; c < 3; ++c) m(c, r) = A(r, c);
+        m(3, r) = t[r];
     }
     openvdb::math::AffineMap::Ptr affine(new openvdb::math::AffineMap(m));
     grid->setTransform(openvdb::math::Transform::Ptr(
         new openvdb::math::Transform(openvdb::math::simplify(affine))));
-    grid->setName(path.stem().string());
+    grid->setName(name);
     grid->setGridClass(openvdb::GRID_FOG_VOLUME);
+    if (minValue) *minValue = lo;
+    if (maxValue) *maxValue = hi;
+    return grid;
+}
+
+NrrdVolume readNrrdVolume(const fs::path& path) {
+    NrrdArray a = readNrrdArray(path);
+    NrrdVolume vol;
+    vol.header = a.header;
+    const NrrdHeader& h = vol.header;
+    int axes[3];
+    if (h.sizes.size() == 3) {
+        axes[0] = 0; axes[1] = 1; axes[2] = 2;
+    } else if (h.sizes.size() == 4 && h.sizes[0] == 1) {
+        axes[0] = 1; axes[1] = 2; axes[2] = 3;
+    } else {
+        fail(path, detail::concat("a scalar volume needs dimension 3 (or 4 with a first axis of "
+                                  "size 1), got ", h.sizes.size(), " axes [hint: `unu slice` or "
+                                  "`unu axdelete` the extra axes]"));
+    }
+    affineOf(path, h, axes, vol.worldFromIndexLinear, vol.worldOrigin);
+    vol.grid = denseVolumeGrid(a.data, {h.sizes[axes[0]], h.sizes[axes[1]], h.sizes[axes[2]]},
+                               vol.worldFromIndexLinear, vol.worldOrigin,
+                               detail::concat("NRRD '", path.string(), "'"), path.stem().string(),
+                               &vol.minValue, &vol.maxValue);
+    openvdb::FloatGrid::Ptr grid = vol.grid;
     grid->insertMeta("nrrd_file", openvdb::StringMetadata(path.string()));
-    vol.grid = grid;
     return vol;
 }
 

@@ -24,6 +24,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstddef>
 #include <filesystem>
 #include <map>
@@ -78,6 +79,18 @@ NrrdArray readNrrdArray(const std::filesystem::path& path);
 NrrdVolume readNrrdVolume(const std::filesystem::path& path);
 /// @brief readNrrdVolume(path).grid. @throw IoError
 openvdb::FloatGrid::Ptr readNrrd(const std::filesystem::path& path);
+
+/// @brief The dense FloatGrid of a scalar volume, by the rules above (shared by every volume
+/// reader: NRRD, NIfTI, INR): `values` has sizes[0]*sizes[1]*sizes[2] entries, i fastest;
+/// sample (i, j, k) is voxel Coord(i, j, k), all active, world = A * (i, j, k) + t; the
+/// background is the mean of the boundary voxels; grid class fog volume, named `name`.
+/// `source` starts every error message (e.g. "NIfTI 'head.nii'"). Min and max are returned
+/// when asked. @throw IoError for NaN/Inf values, a size mismatch or a singular map
+openvdb::FloatGrid::Ptr denseVolumeGrid(const std::vector<double>& values,
+                                        const std::array<std::size_t, 3>& sizes,
+                                        const Eigen::Matrix3d& A, const Eigen::Vector3d& t,
+                                        const std::string& source, const std::string& name,
+                                        double* minValue = nullptr, double* maxValue = nullptr);
 
 /// @brief Options for writing.
 struct NrrdWriteOptions {

@@ -6,7 +6,9 @@
 #include <openvdb/tools/VolumeToMesh.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -254,10 +256,19 @@ ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth) {
 
 // ---- meshes ----
 namespace {
-struct Mesh {
-    std::vector<openvdb::Vec3s> points;
-    std::vector<openvdb::Vec3I> triangles;
-};
+using Mesh = TriangleMesh;
+
+/// Counts and corner numbers beyond these are a corrupt file, not a mesh (checked before any
+/// allocation; storage then grows only with the data actually read).
+constexpr long kMaxElements = 1L << 28;
+constexpr long kMaxCorners = 1L << 16;
+
+void addPoint(Mesh& m, double x, double y, double z, const std::string& file) {
+    const openvdb::Vec3s p{float(x), float(y), float(z)};
+    CF_CHECK(IoError, std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]), file,
+             ": vertex ", m.points.size(), " is not finite (", x, ", ", y, ", ", z, ")");
+    m.points.push_back(p);
+}
 
 void addPolygon(Mesh& m, const std::vector<long>& idx, const std::string& file) {
     CF_CHECK(IoError, idx.size() >= 3, file, ": face with ", idx.size(), " corners");
@@ -271,6 +282,22 @@ void addPolygon(Mesh& m, const std::vector<long>& idx, const std::string& file) 
     }
 }
 
+/// A whole-token integer within [lo, hi], else IoError naming `what`.
+long parseIndex(const std::string& tok, long lo, long hi, const std::string& file,
+                const char* what) {
+    errno = 0;
+    char* end = nullptr;
+    const long v = std::strtol(tok.c_str(), &end, 10);
+    CF_CHECK(IoError, !tok.empty() && end && *end == '\0' && errno == 0 && v >= lo && v <= hi,
+             file, ": ", what, " '", tok, "' is not an integer in [", lo, ", ", hi, "]");
+    return v;
+}
+
+void checkCount(long n, long lo, const std::string& file, const char* what) {
+    CF_CHECK(IoError, n >= lo && n <= kMaxElements, file, ": ", what, " ", n, " out of range [",
+             lo, ", ", kMaxElements, "]");
+}
+
 Mesh readObj(std::istream& in, const std::string& file) {
     Mesh m;
     std::string line;
@@ -280,13 +307,18 @@ Mesh readObj(std::istream& in, const std::string& file) {
         ls >> tag;
         if (tag == "v") {
             double x, y, z;
-            CF_CHECK(IoError, bool(ls >> x >> y >> z), file, ": bad vertex line '", line, "'");
-            m.points.emplace_back(float(x), float(y), float(z));
+            CF_CHECK(IoError, bool(ls >> x >> y >> z), file, ": bad vertex line '",
+                     line.substr(0, 80), "'");
+            addPoint(m, x, y, z, file);
         } else if (tag == "f") {
             std::vector<long> idx;
             std::string tok;
             while (ls >> tok) {
-                const long i = std::stol(tok.substr(0, tok.find('/')));
+                CF_CHECK(IoError, idx.size() < std::size_t(kMaxCorners), file,
+                         ": face with more than ", kMaxCorners, " corners");
+                const long i = parseIndex(tok.substr(0, tok.find('/')), -kMaxElements,
+                                          kMaxElements, file, "face index");
+                CF_CHECK(IoError, i != 0, file, ": face index 0 (OBJ indices start at 1)");
                 idx.push_back(i > 0 ? i - 1 : long(m.points.size()) + i);  // 1-based or relative
             }
             addPolygon(m, idx, file);
@@ -299,19 +331,28 @@ Mesh readOff(std::istream& in, const std::string& file) {
     Mesh m;
     std::string magic;
     in >> magic;
-    CF_CHECK(IoError, magic == "OFF", file, ": not an OFF file (first word '", magic, "')");
+    CF_CHECK(IoError, magic == "OFF", file, ": not an OFF file (first word '",
+             magic.substr(0, 40), "')");
     long nv = 0, nf = 0, ne = 0;
-    CF_CHECK(IoError, bool(in >> nv >> nf >> ne) && nv > 0 && nf > 0, file, ": bad OFF counts");
+    CF_CHECK(IoError, bool(in >> nv >> nf >> ne), file, ": bad OFF counts");
+    checkCount(nv, 1, file, "OFF vertex count");
+    checkCount(nf, 1, file, "OFF face count");
     for (long i = 0; i < nv; ++i) {
         double x, y, z;
         CF_CHECK(IoError, bool(in >> x >> y >> z), file, ": truncated vertex list");
-        m.points.emplace_back(float(x), float(y), float(z));
+        addPoint(m, x, y, z, file);
     }
     for (long f = 0; f < nf; ++f) {
         long k;
         CF_CHECK(IoError, bool(in >> k), file, ": truncated face list");
-        std::vector<long> idx(std::size_t(std::max(k, 0L)));
-        for (long& i : idx) CF_CHECK(IoError, bool(in >> i), file, ": truncated face");
+        CF_CHECK(IoError, k >= 3 && k <= kMaxCorners, file, ": face ", f, " with ", k,
+                 " corners");
+        std::vector<long> idx;
+        for (long c = 0; c < k; ++c) {
+            long i;
+            CF_CHECK(IoError, bool(in >> i), file, ": truncated face");
+            idx.push_back(i);
+        }
         std::string rest;
         std::getline(in, rest);  // optional colour
         addPolygon(m, idx, file);
@@ -329,6 +370,7 @@ Mesh readPly(std::istream& in, const std::string& file) {
     std::string current;
     std::vector<std::string> vertexTypes, vertexNames;
     std::string faceCountType, faceIndexType;
+    bool ended = false;
     while (std::getline(in, line)) {
         if (!line.empty() && line.back() == '\r') line.pop_back();
         std::istringstream ls(line);
@@ -336,7 +378,7 @@ Mesh readPly(std::istream& in, const std::string& file) {
         ls >> tag;
         if (tag == "format") ls >> format;
         else if (tag == "element") {
-            long n;
+            long n = -1;
             ls >> current >> n;
             if (current == "vertex") nv = n;
             else if (current == "face") nf = n;
@@ -351,19 +393,27 @@ Mesh readPly(std::istream& in, const std::string& file) {
             } else if (current == "face" && type == "list") {
                 ls >> faceCountType >> faceIndexType;
             }
-        } else if (tag == "end_header") break;
+        } else if (tag == "end_header") {
+            ended = true;
+            break;
+        }
     }
+    CF_CHECK(IoError, ended, file, ": PLY header without end_header");
     CF_CHECK(IoError, format == "ascii" || format == "binary_little_endian", file,
-             ": PLY format '", format, "' not supported [hint: ascii or binary_little_endian]");
+             ": PLY format '", format.substr(0, 40),
+             "' not supported [hint: ascii or binary_little_endian]");
     CF_CHECK(IoError, nv > 0 && nf > 0, file, ": PLY without vertices or faces");
+    checkCount(nv, 1, file, "PLY vertex count");
+    checkCount(nf, 1, file, "PLY face count");
     auto sizeOf = [&](const std::string& t) -> int {
         if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
         if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
         if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" ||
             t == "float32") return 4;
         if (t == "double" || t == "float64") return 8;
-        throw IoError(file + ": PLY type '" + t + "' not supported");
+        throw IoError(file + ": PLY type '" + t.substr(0, 40) + "' not supported");
     };
+    for (const std::string& t : vertexTypes) sizeOf(t);
     auto readBinary = [&](const std::string& t) -> double {
         unsigned char b[8] = {0};
         const int n = sizeOf(t);
@@ -380,6 +430,12 @@ Mesh readPly(std::istream& in, const std::string& file) {
         std::memcpy(&v, b, 4);
         return v;
     };
+    /// an integer-valued count or index, range-checked before the conversion to long
+    auto asInteger = [&](double v, double lo, double hi, const char* what) -> long {
+        CF_CHECK(IoError, std::isfinite(v) && v == std::floor(v) && v >= lo && v <= hi, file,
+                 ": PLY ", what, " ", v, " is not an integer in [", lo, ", ", hi, "]");
+        return long(v);
+    };
     const bool binary = format != "ascii";
     Mesh m;
     for (long i = 0; i < nv; ++i) {
@@ -392,23 +448,38 @@ Mesh readPly(std::istream& in, const std::string& file) {
             if (vertexNames[p] == "y") xyz[1] = v;
             if (vertexNames[p] == "z") xyz[2] = v;
         }
-        m.points.emplace_back(float(xyz[0]), float(xyz[1]), float(xyz[2]));
+        addPoint(m, xyz[0], xyz[1], xyz[2], file);
     }
     CF_CHECK(IoError, !faceCountType.empty(), file, ": PLY face element without an index list");
+    sizeOf(faceCountType);
+    sizeOf(faceIndexType);
     for (long f = 0; f < nf; ++f) {
-        long k;
-        if (binary) k = long(readBinary(faceCountType));
-        else CF_CHECK(IoError, bool(in >> k), file, ": truncated PLY face");
-        std::vector<long> idx(std::size_t(std::max(k, 0L)));
-        for (long& i : idx) {
-            if (binary) i = long(readBinary(faceIndexType));
-            else CF_CHECK(IoError, bool(in >> i), file, ": truncated PLY face");
+        double kv;
+        if (binary) kv = readBinary(faceCountType);
+        else CF_CHECK(IoError, bool(in >> kv), file, ": truncated PLY face");
+        const long k = asInteger(kv, 3, double(kMaxCorners), "face corner count");
+        std::vector<long> idx;
+        for (long c = 0; c < k; ++c) {
+            double iv;
+            if (binary) iv = readBinary(faceIndexType);
+            else CF_CHECK(IoError, bool(in >> iv), file, ": truncated PLY face");
+            idx.push_back(asInteger(iv, 0, double(kMaxElements), "face index"));
         }
         addPolygon(m, idx, file);
     }
     return m;
 }
 }  // namespace
+
+TriangleMesh readMesh(std::istream& in, const std::string& format, const std::string& name) {
+    Mesh m;
+    if (format == "obj") m = readObj(in, name);
+    else if (format == "off") m = readOff(in, name);
+    else if (format == "ply") m = readPly(in, name);
+    else throw IoError("mesh '" + name + "': unknown format '" + format + "' [hint: obj ply off]");
+    CF_CHECK(IoError, !m.points.empty() && !m.triangles.empty(), name, ": mesh has no faces");
+    return m;
+}
 
 openvdb::FloatGrid::Ptr meshToLevelSet(const std::filesystem::path& path, int voxelsAcross,
                                        int halfWidthVoxels) {
@@ -418,19 +489,23 @@ openvdb::FloatGrid::Ptr meshToLevelSet(const std::filesystem::path& path, int vo
     CF_CHECK(IoError, bool(in), "cannot open mesh '", path.string(), "'");
     std::string ext = path.extension().string();
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-    Mesh m;
-    if (ext == ".obj") m = readObj(in, path.string());
-    else if (ext == ".off") m = readOff(in, path.string());
-    else if (ext == ".ply") m = readPly(in, path.string());
-    else throw IoError("mesh '" + path.string() + "': unknown extension [hint: .obj .ply .off]");
-    CF_CHECK(IoError, !m.points.empty() && !m.triangles.empty(), path.string(),
-             ": mesh has no faces");
+    if (ext != ".obj" && ext != ".off" && ext != ".ply") {
+        throw IoError("mesh '" + path.string() + "': unknown extension [hint: .obj .ply .off]");
+    }
+    const Mesh m = readMesh(in, ext.substr(1), path.string());
     openvdb::BBoxd box;
     for (const auto& p : m.points) box.expand(openvdb::Vec3d(p));
     const double longest = box.extents()[box.maxExtent()];
     CF_CHECK(IoError, longest > 0.0 && std::isfinite(longest), path.string(),
              ": degenerate or non-finite bounding box");
     const double dx = longest / voxelsAcross;
+    double farthest = 0.0;
+    for (int c = 0; c < 3; ++c) {
+        farthest = std::max({farthest, std::abs(box.min()[c]), std::abs(box.max()[c])});
+    }
+    CF_CHECK(IoError, farthest / dx < double(1 << 28), path.string(),
+             ": the mesh lies too far from the origin for its size (", farthest, " vs ",
+             longest, " across) [hint: centre it]");
     auto xform = openvdb::math::Transform::createLinearTransform(dx);
     std::vector<openvdb::Vec4I> quads;  // meshToLevelSet takes world-space points
     auto grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(

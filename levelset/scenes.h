@@ -23,6 +23,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <iosfwd>
 #include <string>
 #include <vector>
 
@@ -85,6 +86,18 @@ struct ShapeError {
     std::size_t samples = 0;
 };
 ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth);
+
+/// @brief A polygon mesh as read from a file, fanned into triangles (world coordinates).
+struct TriangleMesh {
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> triangles;
+};
+
+/// @brief Parse a mesh from a stream: `format` is "obj", "ply" (ascii or
+/// binary_little_endian) or "off"; `name` is used in messages. Every vertex must be finite,
+/// every face index in range, and there must be at least one face.
+/// @throw IoError naming `name` and the problem (never anything else for any input bytes)
+TriangleMesh readMesh(std::istream& in, const std::string& format, const std::string& name);
 
 /// @brief Load a triangle/polygon mesh (OBJ, PLY ascii or binary, OFF) and convert it to a
 /// level set with `voxelsAcross` voxels along its bounding box's longest side

@@ -12,6 +12,7 @@
 
 #include "curvature/fields.h"
 #include "curvature/util/error.h"
+#include "curvature/volume_formats.h"
 #include "curvature/volume_io.h"
 #include "levelset/scenes.h"
 
@@ -59,6 +60,13 @@ LoadedInput loadVdb(const fs::path& path, const std::string& gridName) {
              "); resample it onto a linear transform first");
     CF_CHECK(ConfigError, chosen->activeVoxelCount() > 0, path.string(), ": grid '",
              chosen->getName(), "' has no active voxels");
+    std::size_t nonFinite = std::isfinite(chosen->background()) ? 0 : 1;
+    for (auto it = chosen->cbeginValueOn(); it; ++it) {
+        if (!std::isfinite(*it)) ++nonFinite;
+    }
+    CF_CHECK(IoError, nonFinite == 0, path.string(), ": grid '", chosen->getName(), "' holds ",
+             nonFinite, " NaN or infinite values (background included) [hint: the file is "
+             "corrupt or the run that wrote it diverged]");
     LoadedInput in;
     in.grid = chosen;
     in.isLevelSet = chosen->getGridClass() == openvdb::GRID_LEVEL_SET;
@@ -143,6 +151,15 @@ LoadedInput loadInput(const std::string& input, const std::string& gridName, int
         in.file = path;
         return in;
     }
+    if (curvature::isNiftiPath(path) || curvature::isInrPath(path)) {
+        const bool nifti = curvature::isNiftiPath(path);
+        LoadedInput in;
+        in.grid = nifti ? curvature::readNiftiVolume(path).grid : curvature::readInrVolume(path).grid;
+        in.isLevelSet = false;
+        in.description = (nifti ? "nifti " : "inr ") + path.string();
+        in.file = path;
+        return in;
+    }
     if (ext == ".obj" || ext == ".ply" || ext == ".off") {
         LoadedInput in;
         in.grid = levelset::meshToLevelSet(path, voxelsAcross);
@@ -154,7 +171,8 @@ LoadedInput loadInput(const std::string& input, const std::string& gridName, int
     }
     throw ConfigError(detail::concat(
         input, ": unknown input kind '", ext,
-        "' [expected .vdb, .nrrd, .nhdr, .obj, .ply, .off or scene:NAME (", [] {
+        "' [expected .vdb, .nrrd, .nhdr, .nii, .nii.gz, .inr, .inr.gz, .obj, .ply, .off or "
+        "scene:NAME (", [] {
             std::string s;
             for (const auto& n : levelset::sceneNames()) s += (s.empty() ? "" : ", ") + n;
             return s;

@@ -23,6 +23,8 @@ struct LoadedInput {
 /// @brief Load `input`:
 /// - `*.vdb`: the float grid named `gridName` (or the first float grid when empty);
 /// - `*.nrrd`, `*.nhdr`: a scalar volume with its affine map;
+/// - `*.nii`, `*.nii.gz` (NIfTI-1), `*.inr`, `*.inr.gz` (Inrimage): a scalar volume with its
+///   affine map (curvature/volume_formats.h);
 /// - `*.obj`, `*.ply`, `*.off`: a mesh, converted to a narrow-band level set with
 ///   `voxelsAcross` voxels along its longest side;
 /// - `scene:NAME[,key=value,...]`: a procedural scene (levelset scenes: sphere, torus, csg, ...;
