@@ -44,12 +44,12 @@ namespace curvflow::experiments {
 /// they cannot clash with the curvature part's).
 struct LevelsetStudyOptions {
     /// Sphere resolutions, voxels across the diameter (each should double the last).
-    std::string resolutions = "32,64,128";
+    std::string resolutions = "16,32,64";
     double mcfTime = 0.05;           ///< simulated time T of the MCF runs (world units^2)
     double mcfDtFactor = 0.9;        ///< dt factor of the MCF runs
     int driftIterations = 100;       ///< iterations of isotropic flow on the clean sphere
     std::string conductances = "0.02,0.05,0.1,0.2,0.5,1";  ///< aniso mu values (iso added)
-    int edgeVoxels = 64;             ///< csg resolution of the edge-retention runs
+    int edgeVoxels = 48;             ///< csg resolution of the edge-retention runs
     double edgeNoise = 0.5;          ///< csg noise amplitude, voxels
     int edgeSeed = 5;                ///< csg noise seed
     int edgeIterations = 40;         ///< iterations of the edge-retention runs
