@@ -125,7 +125,7 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
     o.mcfTime = 0.03;
     const auto tasks = levelsetStudyTasks(o, {"levelset"});
     const fs::path dir = tempDir("mcf");
-    double err[2], dx[2];
+    double err[2], errVolume[2], dx[2];
     for (int i = 0; i < 2; ++i) {
         const auto rows = runTask(tasks[i], "levelset_mcf", dir);
         ASSERT_EQ(rows.size(), 1u);
@@ -135,6 +135,9 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
         EXPECT_NEAR(num(r, "radius_exact"), std::sqrt(1.0 - 0.12), 1e-9);  // CSV: 10 digits
         dx[i] = num(r, "dx");
         err[i] = std::abs(num(r, "error_mean"));
+        errVolume[i] = std::abs(num(r, "error_volume"));
+        // the measures themselves are exact to far below the flow's error on the input SDF
+        EXPECT_LT(std::abs(num(r, "initial_error_mean")), 0.01 * dx[i]);
         std::printf("[mcf] voxels %s: radius %s (volume %s, area %s), exact %s, error %.3g "
                     "world = %.3g dx\n", r.at("voxels").c_str(), r.at("radius_mean").c_str(),
                     r.at("radius_volume").c_str(), r.at("radius_area").c_str(),
@@ -146,8 +149,13 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
     }
     EXPECT_NEAR(dx[0] / dx[1], 2.0, 1e-8);
     const double order = std::log(err[0] / err[1]) / std::log(dx[0] / dx[1]);
-    std::printf("[mcf] observed order %.2f\n", order);
+    const double orderVolume = std::log(errVolume[0] / errVolume[1]) / std::log(dx[0] / dx[1]);
+    std::printf("[mcf] observed order %.2f (zero crossing), %.2f (volume)\n", order, orderVolume);
+    // Measured 4.5 and 1.6. The scheme promises O(dx^2) in space and O(dt) = O(dx^2) in time,
+    // but per-step effects (renormalisation) put a floor near 1e-4 world under it at finer
+    // grids (docs/readme/levelset-study.md), so the bound asserts the "at least linear".
     EXPECT_GE(order, 0.8);
+    EXPECT_GE(orderVolume, 0.8);
     fs::remove_all(dir);
 }
 
