@@ -161,21 +161,21 @@ bool checkFailure(const StepStats& s, const StepStats& s0, double minEnergy,
 }  // namespace
 
 RunResult run(Evolver& evolver, const StopRules& rules, const SnapshotHook& hook,
-              Progress* progress) {
+              Progress* progress, const RunReference* resume) {
     CF_CHECK(ConfigError, rules.maxIterations > 0 || rules.maxTime > 0.0,
              "a run needs an iteration limit or a time limit [hint: --iterations N or --time T]");
     CF_CHECK(ConfigError, rules.maxIterations >= 0 && rules.maxTime >= 0.0,
              "stop limits must be >= 0");
     RunResult result;
-    result.initial = evolver.measure();
-    result.last = result.initial;
+    result.initial = resume ? resume->initial : evolver.measure();
+    result.last = resume ? evolver.measure() : result.initial;
     if (progress) progress->begin("smooth " + evolver.name(), rules.maxIterations);
     struct EndGuard {
         Progress* p;
         ~EndGuard() { if (p) p->end(); }
     } endGuard{progress};
 
-    if (hook && !hook(evolver.grid(), result.initial)) {
+    if (!resume && hook && !hook(evolver.grid(), result.initial)) {
         result.reason = "stopped by snapshot hook";
         return result;
     }
@@ -190,7 +190,7 @@ RunResult run(Evolver& evolver, const StopRules& rules, const SnapshotHook& hook
         return result;
     }
     const double dt0 = evolver.dt();
-    double minEnergy = result.initial.energy;
+    double minEnergy = resume ? resume->minEnergy : result.initial.energy;
     for (;;) {
         if (rules.maxIterations > 0 && result.iterations >= rules.maxIterations) {
             result.reason = "reached " + std::to_string(rules.maxIterations) + " iterations";

@@ -117,6 +117,12 @@ public:
     const EvolverParams& params() const { return mParams; }
     int iteration() const { return mIteration; }
     double time() const { return mTime; }
+    /// @brief Continue a run from a saved snapshot: the grid is the state after `iteration`
+    /// iterations at simulated time `time` (phi is the whole state of every method).
+    void resumeAt(int iteration, double time) {
+        mIteration = iteration;
+        mTime = time;
+    }
 
     /// @brief Band half-width the widest stencil of this method needs (voxels).
     virtual int requiredHalfWidthVoxels() const = 0;
@@ -181,6 +187,15 @@ struct RunResult {
     double seconds = 0.0;    ///< wall time of all steps (hook time excluded)
 };
 
+/// @brief What a resumed run compares its failure checks with: the original run's iteration-0
+/// statistics (volume change is measured from them) and the least energy seen up to the
+/// snapshot (energy growth is measured from it), so that a run interrupted and resumed stops
+/// where the uninterrupted run would.
+struct RunReference {
+    StepStats initial;
+    double minEnergy = 0.0;
+};
+
 /// @brief Called with iteration 0 (the input) and after every iteration, including the one
 /// that diverged. Return false to stop the run (status ok, reason "stopped by snapshot hook").
 /// The grid must not be kept beyond the call (it changes with the next step; copy it).
@@ -189,9 +204,12 @@ using SnapshotHook = std::function<bool(const openvdb::FloatGrid&, const StepSta
 /// @brief Run `evolver` with time step evolver.dt() until a stop rule or a failure.
 /// Failure checks after each step: NaN/Inf -> diverged; energy growth past tolerance ->
 /// diverged; volume change past tolerance or no interface left -> collapsed.
+/// With `resume` (a run continued from a snapshot, Evolver::resumeAt), the hook is not called
+/// for the current state (the original run saw it), the failure checks use `resume`'s
+/// references, and `rules.maxIterations` counts the iterations of this call.
 /// @throw ConfigError when no iteration or time limit is set; exceptions from `hook`
 /// propagate.
 RunResult run(Evolver& evolver, const StopRules& rules, const SnapshotHook& hook = {},
-              Progress* progress = nullptr);
+              Progress* progress = nullptr, const RunReference* resume = nullptr);
 
 }  // namespace curvflow::levelset
