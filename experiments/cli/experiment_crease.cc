@@ -8,12 +8,15 @@
 #include <openvdb/tools/GridTransformer.h>
 #include <openvdb/tools/LevelSetUtil.h>
 
+#include <atomic>
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include "curvature/measure.h"
@@ -24,6 +27,7 @@
 #include "experiments/common/inputs.h"
 #include "experiments/common/montage.h"
 #include "experiments/common/options.h"
+#include "experiments/common/sweep.h"
 #include "levelset/evolver.h"
 #include "levelset/scenes.h"
 #include "render/image_io.h"
@@ -54,7 +58,22 @@ struct CreaseOptions {
     std::string view = "0.9,-1.4,1.0";
     std::string out = "out/crease";
     bool noMovie = false;
+    int saveEvery = 10;
+    bool resume = false;
 };
+
+// Ctrl-C / kill -TERM: finish the iteration being written, save a snapshot, stop.
+std::atomic<int> gStopSignal{0};
+extern "C" void onStopSignal(int sig) { gStopSignal.store(sig); }
+
+/// Options that may differ between a run and its resumption (they do not change any output
+/// of the iterations already done).
+const std::set<std::string> kResumableChanges = {"iterations", "resume", "no-movie"};
+
+/// Snapshot metadata: the exact evolver and run state after an iteration.
+constexpr const char* kMetaIteration = "curvflow_iteration";
+constexpr const char* kMetaTime = "curvflow_time";
+constexpr const char* kMetaMinEnergy = "curvflow_min_energy";
 
 std::string frameName(int iteration, const char* ext) {
     std::ostringstream s;
@@ -87,6 +106,82 @@ std::string csvText(const std::vector<Row>& rows) {
     return o.str();
 }
 
+/// Rows of a stats.csv written by csvText, read back (for --resume). Values were written with
+/// 10 significant digits and are written again the same way, so the file does not change.
+std::vector<Row> rowsFromCsv(const fs::path& file) {
+    const CsvTable t = readCsv(file);
+    std::vector<Row> rows;
+    for (std::size_t r = 0; r < t.rows.size(); ++r) {
+        Row row;
+        auto& s = row.step;
+        s.iteration = static_cast<int>(t.number(r, "iteration"));
+        s.time = t.number(r, "time");
+        s.dt = t.number(r, "dt");
+        s.rmsChangeVoxels = t.number(r, "rms_change_voxels");
+        s.maxChangeVoxels = t.number(r, "max_change_voxels");
+        s.area = t.number(r, "area");
+        s.volume = t.number(r, "volume");
+        s.energy = t.number(r, "energy");
+        s.meanKappa = t.number(r, "mean_kappa");
+        s.bandVoxels = static_cast<std::size_t>(t.number(r, "band_voxels"));
+        s.interfaceVoxels = static_cast<std::size_t>(t.number(r, "interface_voxels"));
+        s.seconds = t.number(r, "evolve_seconds");
+        s.renormSeconds = t.number(r, "renorm_seconds");
+        row.renderSeconds = t.number(r, "render_seconds");
+        row.measureSeconds = t.number(r, "measure_seconds");
+        row.network.areaFraction = t.number(r, "crease_area_fraction");
+        row.network.components = static_cast<int>(t.number(r, "crease_components"));
+        row.network.creaseVoxels = static_cast<std::size_t>(t.number(r, "crease_voxels"));
+        row.network.maxTotalPerVoxel = t.number(r, "max_total_per_voxel");
+        CF_CHECK(IoError, s.iteration == static_cast<int>(r), file.string(), ": row ", r + 1,
+                 " is iteration ", s.iteration, ", expected ", r);
+        rows.push_back(row);
+    }
+    return rows;
+}
+
+/// The latest snapshot at or before `maxIteration` in `dir` ("NNNN.vdb"); -1 when none.
+int latestSnapshot(const fs::path& dir, int maxIteration) {
+    int best = -1;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+        const std::string name = e.path().filename().string();
+        if (name.size() != 8 || name.substr(4) != ".vdb") continue;
+        const std::string digits = name.substr(0, 4);
+        if (digits.find_first_not_of("0123456789") != std::string::npos) continue;
+        const int it = std::stoi(digits);
+        if (it <= maxIteration) best = std::max(best, it);
+    }
+    return best;
+}
+
+/// Remove frames/snapshots of iterations after `keep` (left by an interrupted run).
+void removeAfter(const fs::path& dir, int keep) {
+    std::error_code ec;
+    std::vector<fs::path> drop;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+        const std::string name = e.path().filename().string();
+        if (name.size() < 5 || name.substr(0, 4).find_first_not_of("0123456789") != std::string::npos)
+            continue;
+        if (std::stoi(name.substr(0, 4)) > keep) drop.push_back(e.path());
+    }
+    for (const auto& p : drop) fs::remove(p, ec);
+}
+
+void writeSnapshot(const fs::path& file, const openvdb::FloatGrid& grid, int iteration,
+                   double time, double minEnergy) {
+    openvdb::FloatGrid::Ptr copy = grid.deepCopy();
+    copy->setName("surface");
+    copy->insertMeta(kMetaIteration, openvdb::Int32Metadata(iteration));
+    copy->insertMeta(kMetaTime, openvdb::DoubleMetadata(time));
+    copy->insertMeta(kMetaMinEnergy, openvdb::DoubleMetadata(minEnergy));
+    writeAtomically(file, [&](const fs::path& tmp) {
+        openvdb::io::File f(tmp.string());
+        f.write({copy});
+        f.close();
+    });
+}
+
 int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& global) {
     Manifest manifest("experiment crease", global);
     manifest.recordOptions(app);
@@ -112,6 +207,7 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     params.conductance = o.conductance;
     params.dtFactor = o.dtFactor;
     std::unique_ptr<levelset::Evolver> evolver = levelset::makeEvolver(o.method, phi, params);
+    CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
 
     // ---- fixed rendering parameters for the whole run ----
     render::RenderSettings rs;
@@ -126,20 +222,97 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     rs.aovs = {"depth", "k1", "k2", "mean", "gauss", "total"};
     rs.threads = global.effectiveThreads();
 
-    const fs::path outDir = o.out, framesDir = outDir / "frames";
+    const fs::path outDir = o.out, framesDir = outDir / "frames",
+                   snapshotsDir = outDir / "snapshots";
+
+    // ---- resume: the rows, frames and snapshot of an earlier, interrupted run ----
+    std::vector<Row> rows;
+    std::unique_ptr<levelset::RunReference> reference;
+    if (o.resume) {
+        const fs::path previous = outDir / "manifest.json";
+        std::ifstream in(previous);
+        CF_CHECK(IoError, in, previous.string(),
+                 ": no earlier run to resume (run without --resume first)");
+        nlohmann::json before;
+        try {
+            in >> before;
+        } catch (const std::exception& e) {
+            throw IoError(detail::concat(previous.string(), ": not valid JSON (", e.what(), ")"));
+        }
+        const nlohmann::json& now = manifest.json()["parameters"];
+        for (const auto& [key, value] : now.items()) {
+            if (kResumableChanges.count(key) || key == "input_description") continue;
+            CF_CHECK(ConfigError, before["parameters"].contains(key) && before["parameters"][key] == value,
+                     "--resume: --", key, " ", value.dump(), " differs from the earlier run's ",
+                     before["parameters"].value(key, nlohmann::json()).dump(), " in ",
+                     previous.string());
+        }
+        rows = rowsFromCsv(outDir / "stats.csv");
+        CF_CHECK(IoError, !rows.empty(), (outDir / "stats.csv").string(), ": no rows to resume from");
+        const int k = latestSnapshot(snapshotsDir, rows.back().step.iteration);
+        CF_CHECK(IoError, k >= 0, snapshotsDir.string(),
+                 ": no snapshot to resume from (the run saves one every --save-every iterations)");
+        CF_CHECK(ConfigError, k < o.iterations, "--resume: the run already has ", k,
+                 " iterations; give --iterations above ", k, " to continue it");
+        openvdb::io::File f((snapshotsDir / frameName(k, ".vdb")).string());
+        openvdb::FloatGrid::Ptr snap;
+        double time = 0, minEnergy = 0;
+        try {
+            f.open();
+            snap = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid("surface"));
+            f.close();
+            CF_CHECK(IoError, snap, "not a float grid");
+            time = snap->metaValue<double>(kMetaTime);
+            minEnergy = snap->metaValue<double>(kMetaMinEnergy);
+            CF_CHECK(IoError, snap->metaValue<int32_t>(kMetaIteration) == k, "iteration mismatch");
+        } catch (const std::exception& e) {
+            throw IoError(detail::concat((snapshotsDir / frameName(k, ".vdb")).string(),
+                                         ": cannot resume from this snapshot (", e.what(), ")"));
+        }
+        rows.resize(static_cast<std::size_t>(k) + 1);
+        removeAfter(framesDir, k);
+        removeAfter(snapshotsDir, k);
+        writeFileAtomically(outDir / "stats.csv", csvText(rows));
+        // the camera above was framed on the input, exactly as in the first run
+        evolver = levelset::makeEvolver(o.method, snap, params);
+        evolver->resumeAt(k, time);
+        reference = std::make_unique<levelset::RunReference>();
+        reference->initial = rows.front().step;
+        reference->minEnergy = minEnergy;
+        manifest.setParameter("resumed_from_iteration", k);
+    }
     makeOutputDir(framesDir);
+    if (o.saveEvery > 0) makeOutputDir(snapshotsDir);
+    if (!o.resume) {
+        // a run that is killed leaves this record (status "running") for --resume
+        manifest.setStatus("running");
+        manifest.write(outDir);
+    }
     CreaseNetworkOptions netOpt;
     netOpt.thresholdPerVoxel = o.thresholdPerVoxel;
     CF_CHECK(ConfigError, o.minComponentVoxels >= 1, "--min-component must be >= 1");
     netOpt.minComponentVoxels = static_cast<std::size_t>(o.minComponentVoxels);
     netOpt.filters = o.filters;
 
-    std::vector<Row> rows;
     std::vector<int> connectivityChanges;
+    for (std::size_t i = 1; i < rows.size(); ++i)
+        if (rows[i].network.components != rows[i - 1].network.components)
+            connectivityChanges.push_back(rows[i].step.iteration);
     TerminalProgress progress(global.quiet);
     progress.begin("crease " + o.method, o.iterations + 1);
+    if (!rows.empty()) progress.advance(static_cast<std::int64_t>(rows.size()));
     levelset::StopRules rules;
-    rules.maxIterations = o.iterations;
+    rules.maxIterations = o.iterations - (rows.empty() ? 0 : rows.back().step.iteration);
+    double minEnergy = reference ? reference->minEnergy : HUGE_VAL;
+    gStopSignal.store(0);
+    struct SignalGuard {
+        void (*oldInt)(int), (*oldTerm)(int);
+        SignalGuard() : oldInt(std::signal(SIGINT, onStopSignal)), oldTerm(std::signal(SIGTERM, onStopSignal)) {}
+        ~SignalGuard() {
+            std::signal(SIGINT, oldInt);
+            std::signal(SIGTERM, oldTerm);
+        }
+    } signalGuard;
 
     const levelset::SnapshotHook hook = [&](const openvdb::FloatGrid& grid,
                                             const levelset::StepStats& st) {
@@ -158,16 +331,34 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         if (!rows.empty() && rows.back().network.components != row.network.components)
             connectivityChanges.push_back(st.iteration);
         rows.push_back(row);
+        if (st.finite) minEnergy = std::min(minEnergy, st.energy);
+        // snapshot first, then the row: a row always has its frame, and a kill between the two
+        // costs at most this iteration, which --resume redoes
+        const bool stopping = gStopSignal.load() != 0;
+        if (o.saveEvery > 0 && st.iteration > 0 &&
+            (st.iteration % o.saveEvery == 0 || st.iteration == o.iterations || stopping))
+            writeSnapshot(snapshotsDir / frameName(st.iteration, ".vdb"), grid, st.iteration,
+                          st.time, minEnergy);
         writeFileAtomically(outDir / "stats.csv", csvText(rows));
         std::ostringstream status;
         status << "energy " << std::setprecision(4) << st.energy << ", creases "
                << row.network.components;
         progress.status(status.str());
         progress.advance();
-        return true;
+        return !stopping;
     };
-    const levelset::RunResult result = levelset::run(*evolver, rules, hook);
+    levelset::RunResult result = levelset::run(*evolver, rules, hook, nullptr, reference.get());
     progress.end();
+    const int signal = gStopSignal.load();
+    if (result.status == levelset::RunStatus::Ok && rows.back().step.iteration < o.iterations) {
+        // the last saved snapshot is where --resume continues
+        const int saved = latestSnapshot(snapshotsDir, rows.back().step.iteration);
+        if (signal != 0) {
+            result.reason = detail::concat("interrupted by signal ", signal, " at iteration ",
+                                           rows.back().step.iteration);
+        }
+        if (saved < 0) result.reason += "; no snapshot saved (--save-every 0): cannot resume";
+    }
     double evolveSeconds = 0, renderSeconds = 0, measureSeconds = 0;
     for (const Row& r : rows) {
         evolveSeconds += r.step.seconds;
@@ -253,8 +444,9 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         << "\n";
     writeFileAtomically(outDir / "report.txt", rep.str());
 
+    const bool interrupted = signal != 0 && rows.back().step.iteration < o.iterations;
     auto& res = manifest.results();
-    res["status"] = levelset::runStatusName(result.status);
+    res["status"] = interrupted ? "interrupted" : levelset::runStatusName(result.status);
     res["reason"] = result.reason;
     res["iterations"] = result.iterations;
     res["energy_initial"] = rows.front().step.energy;
@@ -265,7 +457,8 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     res["seconds_per_iteration_evolve"] = perIterEvolve;
     res["seconds_per_iteration_render"] = perIterRender;
     res["camera"] = rs.camera.describe();
-    manifest.setStatus(levelset::runStatusName(result.status), result.reason);
+    manifest.setStatus(interrupted ? "interrupted" : levelset::runStatusName(result.status),
+                       result.reason);
     for (const Row& r : rows) {
         manifest.addOutput(framesDir / frameName(r.step.iteration, ".exr"));
         manifest.addOutput(framesDir / frameName(r.step.iteration, ".png"));
@@ -275,8 +468,18 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     manifest.addOutput(outDir / "report.txt");
     if (!movie.empty()) manifest.addOutput(movie);
     if (charts) manifest.addOutput(outDir / "crease.png");
+    if (o.saveEvery > 0) {
+        for (const Row& r : rows) {
+            const fs::path snap = snapshotsDir / frameName(r.step.iteration, ".vdb");
+            if (fs::exists(snap)) manifest.addOutput(snap);
+        }
+    }
     manifest.write(outDir);
     if (!global.quiet) std::cout << rep.str();
+    if (interrupted) {
+        std::cerr << "curvflow: experiment crease: " << result.reason << "; continue with --resume\n";
+        return kExitFailed;
+    }
     // a diverged or collapsed run is a result, reported with its own status
     return kExitOk;
 }
@@ -311,6 +514,11 @@ Command addCreaseExperiment(CLI::App& experiment, const GlobalOptions& global) {
     app->add_option("--view", o->view, "direction from the object's centre to the eye x,y,z");
     app->add_option("--out", o->out, "output folder");
     app->add_flag("--no-movie", o->noMovie, "do not encode movie.mp4 even when ffmpeg exists");
+    app->add_option("--save-every", o->saveEvery,
+                    "save snapshots/NNNN.vdb every K iterations and at the end (0: never)");
+    app->add_flag("--resume", o->resume,
+                  "continue the interrupted run in --out from its last snapshot (same options; "
+                  "--iterations may grow)");
     return {app, [o, app, &global] { return runCrease(*o, *app, global); }};
 }
 
