@@ -143,7 +143,8 @@ struct ShardOptions {
 
 /// @brief The options of `app` that define the sweep: every option, given or default, except
 /// --out, the shard options, and `exclude` (e.g. options that only change how a result is
-/// presented... only when that is truly so). Keys are option names without dashes.
+/// presented... only when that is truly so). Keys are option names without dashes; values are
+/// the option's text as given or its default ("41", "0.1,0.2"), so a finisher parses numbers.
 nlohmann::json sweepParameters(const CLI::App& app, const std::vector<std::string>& exclude = {});
 
 /// @brief Run the selected tasks of `def` into `out` (see the file comment). Returns the exit
