@@ -88,6 +88,7 @@ RenderSettings frameSettings(const char* filters) {
     s.camera = Camera::perspective({3.0, 2.0, 4.0}, {0.05, -0.03, 0.02}, {0, 1, 0}, 28.0, {64, 64});
     s.filters = FilterSet::fromSpec(filters);
     s.shading = Shading::None;
+    s.transfer = TransferFunction::colorBy(Measure::Mean, -3.0, 3.0);  // for the PNGs only
     s.aovs = {"depth", "k1", "k2", "mean"};
     return s;
 }
