@@ -258,7 +258,9 @@ std::vector<curvature::MeasureValues> exactMeasures(const std::string& fieldName
         }
         out.push_back(v);
     }
-    CF_CHECK(NumericalError, worst < 1e-8, "convergence: ", fieldName,
+    // k1, k2 = (T +- sqrt(2F^2 - T^2))/2: at an umbilic (the whole sphere) the root of a
+    // rounding-sized difference costs ~sqrt(eps) ~ 1e-8 relative, hence 1e-6 here.
+    CF_CHECK(NumericalError, worst < 1e-6, "convergence: ", fieldName,
              ": curvature from the exact derivatives differs from the closed form by ", worst,
              " (relative)");
     return out;
@@ -486,18 +488,33 @@ void runCurvatureTask(TaskContext& t) {
 
 // ---- finisher ----
 
-/// Accuracy (k-EF) of a set's three filters and the order its curvature should converge at:
-/// curvature uses the gradient and Hessian only, so min(k(d1), k(d2)).
+/// Accuracy (k-EF) of a set's three filters and the order its curvature should converge at.
+/// Curvature uses the gradient and Hessian only, but each partial derivative is a tensor
+/// product: d/dx = d1 (x) value (x) value, d2/dx2 = d2 (x) value (x) value, d2/dxdy =
+/// d1 (x) d1 (x) value, so the value filter's accuracy enters too: min(k(value), k(d1), k(d2)).
 struct Promise {
     int value = 0, d1 = 0, d2 = 0;
-    int order() const { return std::min(d1, d2); }
+    curvature::KernelProperties d1Props, d2Props;
+    int order() const { return std::min({value, d1, d2}); }
 };
 
 Promise promiseOf(const std::string& set) {
     const curvature::FilterSet fs = curvature::FilterSet::fromSpec(set);
-    return {curvature::computeProperties(fs.value).accuracy,
-            curvature::computeProperties(fs.d1).accuracy,
-            curvature::computeProperties(fs.d2).accuracy};
+    Promise p;
+    p.value = curvature::computeProperties(fs.value).accuracy;
+    p.d1Props = curvature::computeProperties(fs.d1);
+    p.d2Props = curvature::computeProperties(fs.d2);
+    p.d1 = p.d1Props.accuracy;
+    p.d2 = p.d2Props.accuracy;
+    return p;
+}
+
+/// "0.0833 (constant)" / "0.12 (varies with t)": the leading error coefficient of a filter.
+std::string leadingText(const curvature::KernelProperties& k) {
+    std::ostringstream o;
+    o << "a" << k.derivativeOrder + k.accuracy << " = " << std::setprecision(3) << k.leadingError
+      << (k.leadingErrorConstant ? " (constant)" : " (varies with t)");
+    return o.str();
 }
 
 std::string joinRow(const CsvRow& row) {
@@ -543,8 +560,6 @@ void finishCurvature(const fs::path& dir, const json& parameters, Manifest& mani
     std::string ordersCsv =
         "field,filters,measure,h_coarse,h_fine,rms_coarse,rms_fine,order_rms,order_max,finest,"
         "value_kef,d1_kef,d2_kef,promised_order\n";
-    // finest-pair orders for the report and the manifest
-    std::map<Key, double> finest;
     for (const auto& [key, levels] : series) {
         const Promise& pr = promises[std::get<1>(key)];
         for (auto it = levels.begin(); it != levels.end(); ++it) {
@@ -556,7 +571,6 @@ void finishCurvature(const fs::path& dir, const json& parameters, Manifest& mani
             const double orms = std::log(a.rms / b.rms) / lh;
             const double omax = std::log(a.max / b.max) / lh;
             const bool last = std::next(next) == levels.end();
-            if (last) finest[key] = orms;
             ordersCsv += joinRow(CsvRow() << std::get<0>(key) << std::get<1>(key)
                                           << std::get<2>(key) << a.h << b.h << a.rms << b.rms
                                           << orms << omax << last << pr.value << pr.d1 << pr.d2
@@ -574,64 +588,95 @@ void finishCurvature(const fs::path& dir, const json& parameters, Manifest& mani
     }
 
     // report
+    auto median = [](std::vector<double> v) {
+        if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+        std::sort(v.begin(), v.end());
+        return v[v.size() / 2];
+    };
     report << "# Convergence of measured curvature\n\n"
            << "Absolute RMS error (1/world; Gaussian 1/world^2) over " << table.text(0, "points")
            << " seeded points on each surface, the same world points at every spacing h; the "
               "reference is the measure code fed with the field's exact gradient and Hessian. "
-              "Observed order p = log(e_h / e_h') / log(h / h') between the two finest "
-              "spacings (every pair: orders.csv). Promised: min(k-EF of d1, k-EF of d2) from the "
-              "kernel tables (curvature uses the gradient and Hessian only).\n\n"
+              "Observed order p = log(e_h / e_h') / log(h / h') for each successive pair of "
+              "spacings, coarse to fine (the last one is the finest pair; all of them in "
+              "orders.csv). Promised: min(k-EF of value, d1, d2) from the kernel tables: "
+              "curvature uses the gradient and Hessian only, but every partial derivative is a "
+              "tensor product with the value filter along the other axes (d/dx = d1 x value x "
+              "value, d2/dxdy = d1 x d1 x value), so a 2-EF value filter (the B-splines') caps "
+              "the order at 2 whatever d1 and d2 promise. A finest-pair order more than 0.3 below the promise is marked "
+              "with *.\n\n"
            << "Fields: sphere (SDF, r = " << kSphereRadius << "), torus (SDF, R = " << kTorusMajor
            << ", r = " << kTorusMinor << ", tilted axis), ellipsoid (ellipsoidal radius |y| - 1, "
            << "semi-axes 0.7, 0.5, 0.35), marschner-lobb (fM = 6, alpha = 0.25, isovalue 0.5, "
-              "|x|, |y| <= 0.6). The sphere's and torus's exact flowline curvature is 0 (an SDF's "
-              "flowlines are straight), so their flowline error is the measured flowline "
-              "curvature itself.\n\n";
+              "|x|, |y| <= 0.6), each stored as float32 on a dense lattice. The sphere's and "
+              "torus's exact flowline curvature is 0 (an SDF's flowlines are straight), so their "
+              "flowline error is the measured flowline curvature itself.\n\n";
     if (!charts) report << "(charts not made: python3 with matplotlib not found)\n\n";
     else
         report << "![error against h](convergence.png)\n\n"
                << "![error against cost](convergence_speed.png)\n\n";
-    report << "## Kernel promises\n\n| filters | value k-EF | d1 k-EF | d2 k-EF | promised order |\n"
-           << "|---|---|---|---|---|\n";
+    report << "## Kernel promises\n\n"
+           << "| filters | value k-EF | d1 k-EF | d2 k-EF | promised order | d1 leading error | "
+              "d2 leading error |\n|---|---|---|---|---|---|---|\n";
     for (const auto& s : setOrder) {
         const Promise& p = promises[s];
         report << "| " << s << " | " << p.value << " | " << p.d1 << " | " << p.d2 << " | "
-               << p.order() << " |\n";
+               << p.order() << " | " << leadingText(p.d1Props) << " | "
+               << leadingText(p.d2Props) << " |\n";
     }
-    report << "\n## Observed orders at the finest pair (RMS error)\n\n";
+    report << "\n## Observed orders (RMS error), coarse pair to finest pair\n\n";
     json resultsOrders = json::object();
+    int below = 0;
     for (const auto& f : fieldOrder) {
-        double hc = 0, hf = 0;
+        std::vector<double> hs;
         for (const auto& [key, levels] : series)
-            if (std::get<0>(key) == f && levels.size() >= 2) {
-                hf = std::prev(levels.end())->second.h;
-                hc = std::prev(levels.end(), 2)->second.h;
+            if (std::get<0>(key) == f && levels.size() > hs.size()) {
+                hs.clear();
+                for (const auto& [l, c] : levels) hs.push_back(c.h);
             }
-        report << "### " << f << " (h = " << fmt(hc, 4) << " -> " << fmt(hf, 4) << ")\n\n"
-               << "| filters | promised |";
+        report << "### " << f << " (h =";
+        for (std::size_t i = 0; i < hs.size(); ++i) report << (i ? ", " : " ") << fmt(hs[i], 4);
+        report << ")\n\n| filters | promised |";
         for (Measure m : comparedMeasures()) report << ' ' << curvature::name(m) << " |";
-        report << " mean rms at finest h | ns/probe |\n|---|---|";
+        report << " mean rms at finest h | ns/probe (median over h) |\n|---|---|";
         for (std::size_t i = 0; i < comparedMeasures().size(); ++i) report << "---|";
         report << "---|---|\n";
         for (const auto& s : setOrder) {
-            report << "| " << s << " | " << promises[s].order() << " |";
+            const int promised = promises[s].order();
+            report << "| " << s << " | " << promised << " |";
             for (Measure m : comparedMeasures()) {
-                const Key key{f, s, std::string(curvature::name(m))};
-                auto it = finest.find(key);
-                const double o = it == finest.end() ? std::numeric_limits<double>::quiet_NaN()
-                                                    : it->second;
-                report << ' ' << fmt(o, 3) << " |";
-                resultsOrders[f][s][std::string(curvature::name(m))] = std::isfinite(o) ? json(o)
-                                                                                        : json();
+                const std::string mn(curvature::name(m));
+                const auto& levels = series[{f, s, mn}];
+                std::string cell;
+                double last = std::numeric_limits<double>::quiet_NaN();
+                for (auto it = levels.begin(); it != levels.end() && std::next(it) != levels.end();
+                     ++it) {
+                    const Cell& a = it->second;
+                    const Cell& b = std::next(it)->second;
+                    last = std::log(a.rms / b.rms) / std::log(a.h / b.h);
+                    cell += (cell.empty() ? "" : " / ") + fmt(last, 3);
+                }
+                if (std::isfinite(last) && last < promised - 0.3) {
+                    cell += "*";
+                    ++below;
+                }
+                report << ' ' << (cell.empty() ? "n/a" : cell) << " |";
+                resultsOrders[f][s][mn] = std::isfinite(last) ? json(last) : json();
             }
             const auto& mean = series[{f, s, "mean"}];
+            std::vector<double> ns;
+            for (const auto& [l, c] : mean) ns.push_back(c.ns);
             report << ' ' << (mean.empty() ? "n/a" : fmt(std::prev(mean.end())->second.rms, 3))
-                   << " | " << (mean.empty() ? "n/a" : fmt(std::prev(mean.end())->second.ns, 4))
-                   << " |\n";
+                   << " | " << fmt(median(ns), 4) << " |\n";
         }
         report << '\n';
     }
+    report << below << " finest-pair orders are more than 0.3 below their promise (*). Where the "
+              "error is already near float32 rounding (relative error ~1e-7 on the sphere, "
+              "~1e-4 on Marschner-Lobb, whose values are ~0.5 rather than ~0) or the finest "
+              "pair is not yet asymptotic (Marschner-Lobb's folds), see the chart.\n\n";
     manifest.results()["curvature_orders_finest"] = resultsOrders;
+    manifest.results()["curvature_orders_below_promise"] = below;
     (void)parameters;
 }
 

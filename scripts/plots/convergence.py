@@ -3,12 +3,14 @@
 convergence.png/svg: RMS error against grid spacing h (log-log), one row per field, one column
 per measure, one line per filter set, with dashed h^2 and h^4 reference slopes.
 convergence_speed.png/svg: the speed-against-accuracy companion: RMS error at the finest h
-against ns per probe (probe + measures, one thread), one point per filter set.
+against ns per probe (probe + measures, one thread; the median over the spacings, which is
+steadier than one run's time), one point per filter set, the Pareto front joined.
 """
 import math
 from collections import OrderedDict
 
 import matplotlib.pyplot as plt
+from matplotlib.ticker import FixedLocator, NullLocator
 
 from common import read_csv, save
 
@@ -43,6 +45,27 @@ def _positive(v):
     return v if v > 0 and math.isfinite(v) else float("nan")
 
 
+def _h_ticks(ax, hs):
+    """Ticks at the spacings themselves ("0.1", "0.05", ...) instead of crowded minor labels."""
+    hs = sorted(set(hs))
+    ax.xaxis.set_major_locator(FixedLocator(hs))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.set_xticklabels([f"{h:g}" for h in hs], fontsize=7)
+
+
+def _legend_and_title(fig, axes, title):
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.suptitle(title, fontsize=10, y=0.995)
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.972),
+               ncol=min(len(labels), 9), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.935))
+
+
+def _median(v):
+    v = sorted(v)
+    return v[len(v) // 2]
+
+
 def plot(csv_path, out_dir):
     rows = read_csv(csv_path)
     data = _series(rows)
@@ -72,6 +95,8 @@ def plot(csv_path, out_dir):
                 for order, ls in ((2, "--"), (4, ":")):
                     ax.loglog([h_lo, h_hi], [e_ref * (h_lo / h_hi) ** order, e_ref], ls,
                               color="0.45", lw=0.9, label=f"$h^{order}$" if i == 0 and j == 0 else None)
+            if hs_all:
+                _h_ticks(ax, hs_all)
             ax.grid(True, which="both", color="0.9", lw=0.5)
             if i == 0:
                 ax.set_title(m)
@@ -79,12 +104,8 @@ def plot(csv_path, out_dir):
                 ax.set_ylabel(f"{field}\nRMS error")
             if i == nf - 1:
                 ax.set_xlabel("h (world units)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 9), fontsize=8,
-               frameon=False)
-    fig.suptitle("curvature error against grid spacing (dashed: $h^2$, dotted: $h^4$)",
-                 fontsize=10, y=0.995)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    _legend_and_title(fig, axes, "curvature error against grid spacing h (one line per filter "
+                      "set; dashed: slope 2, dotted: slope 4)")
     save(fig, out_dir, "convergence")
     plt.close(fig)
 
@@ -93,12 +114,24 @@ def plot(csv_path, out_dir):
     for i, (field, by_set) in enumerate(data.items()):
         for j, m in enumerate(measures):
             ax = axes[i][j]
+            pts = []
             for s, by_m in by_set.items():
                 if m not in by_m:
                     continue
-                h, e, ns = by_m[m][0]  # finest h
+                e = _positive(by_m[m][0][1])  # finest h
+                ns = _median([p[2] for p in by_m[m]])
                 c, mk = style[s]
-                ax.loglog([ns], [_positive(e)], marker=mk, color=c, ms=6, ls="none", label=s)
+                ax.loglog([ns], [e], marker=mk, color=c, ms=6, ls="none", label=s)
+                if math.isfinite(e):
+                    pts.append((ns, e))
+            front, best = [], float("inf")
+            for ns, e in sorted(pts):  # Pareto front: no cheaper set is as accurate
+                if e < best:
+                    front.append((ns, e))
+                    best = e
+            if len(front) > 1:
+                ax.loglog([p[0] for p in front], [p[1] for p in front], "-", color="0.6", lw=0.8,
+                          zorder=0, label="Pareto front" if i == 0 and j == 0 else None)
             ax.grid(True, which="both", color="0.9", lw=0.5)
             if i == 0:
                 ax.set_title(m)
@@ -106,11 +139,7 @@ def plot(csv_path, out_dir):
                 ax.set_ylabel(f"{field}\nRMS error at finest h")
             if i == nf - 1:
                 ax.set_xlabel("ns per probe (one thread)")
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 9), fontsize=8,
-               frameon=False)
-    fig.suptitle("speed against accuracy: curvature error at the finest h against probe cost",
-                 fontsize=10, y=0.995)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    _legend_and_title(fig, axes, "speed against accuracy: curvature error at the finest h "
+                      "against probe cost (median ns over the spacings)")
     save(fig, out_dir, "convergence_speed")
     plt.close(fig)
