@@ -85,3 +85,9 @@ target_link_libraries(curvflow PRIVATE curvflow_experiments)
 # ---- tests ----
 enable_testing()
 add_subdirectory(tests)
+
+# ---- fuzzing (scripts/fuzz): libFuzzer targets for the file readers; clang only ----
+option(CURVFLOW_FUZZ "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
+if(CURVFLOW_FUZZ)
+  add_subdirectory(fuzz)
+endif()
