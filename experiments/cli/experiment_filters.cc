@@ -221,7 +221,7 @@ render::Camera topCamera(const Eigen::Vector2i& size) {
                                         Eigen::Vector3d::UnitY(), 2.0, size);
 }
 
-/// The colormap's half range: the 95th percentile of |exact mean curvature| on the true
+/// The colormap's half range: the 75th percentile of |exact mean curvature| on the true
 /// surface at the pixel centres (the same for every task of a sweep).
 double autoColorMax(const Eigen::Vector2i& size) {
     const render::Camera cam = topCamera(size);
@@ -234,7 +234,7 @@ double autoColorMax(const Eigen::Vector2i& size) {
         }
     }
     std::sort(v.begin(), v.end());
-    return v[static_cast<std::size_t>(0.95 * (v.size() - 1))];
+    return v[static_cast<std::size_t>(0.75 * (v.size() - 1))];
 }
 
 /// Fixed, seeded probe points: uniform over [-1,1]^2, within one voxel of the isosurface.
@@ -393,7 +393,8 @@ bool flagParam(const nlohmann::json& p, const std::string& key) {
 bool listParamEmpty(const nlohmann::json& p, const std::string& key) {
     if (!p.contains(key)) return true;
     const nlohmann::json& v = p.at(key);
-    return v.is_null() || (v.is_array() && v.empty()) || (v.is_string() && v.get<std::string>().empty());
+    return v.is_null() || (v.is_array() && v.empty()) ||
+           (v.is_string() && (v.get<std::string>().empty() || v.get<std::string>() == "[]"));
 }
 
 std::string fmt(double v, int digits = 4) {
@@ -513,7 +514,17 @@ void finishFilters(const fs::path& dir, const nlohmann::json& parameters, Manife
     }
     rep << "**Winner**: `" << t.text(w, "label") << "` (" << t.text(w, "value_spec") << " / "
         << t.text(w, "d1_spec") << " / " << t.text(w, "d2_spec") << "), RMS " << fmt(rms(w))
-        << ", max " << fmt(t.number(w, "max_error")) << ".\n\n## Best 10\n\n" << head;
+        << ", max " << fmt(t.number(w, "max_error")) << ".";
+    for (std::size_t r = 0; r < n; ++r) {
+        const std::size_t i = order[r];
+        if (t.number(i, "support") != kSupport) continue;
+        if (i != w) {
+            rep << " Best on 4-sample support: `" << t.text(i, "label") << "` (rank " << r + 1
+                << "), RMS " << fmt(rms(i)) << ".";
+        }
+        break;
+    }
+    rep << "\n\n## Best 10\n\n" << head;
     for (std::size_t r = 0; r < std::min<std::size_t>(10, n); ++r) rep << line(order[r]);
     rep << "\n## Named sets\n\n" << head;
     for (std::size_t i : named) rep << line(i);
@@ -562,7 +573,7 @@ Command addFiltersExperiment(CLI::App& experiment, const GlobalOptions& global) 
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
     app->add_option("--color-max", opts->colorMax,
-                    "mean curvature (1/world) at the ends of the colormap; 0: the 95th percentile "
+                    "mean curvature (1/world) at the ends of the colormap; 0: the 75th percentile "
                     "of |exact mean curvature| over the frame")
         ->capture_default_str();
     app->add_option("--out", opts->out, "output folder")->capture_default_str();
