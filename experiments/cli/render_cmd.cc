@@ -241,7 +241,7 @@ Command addRenderCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--mode", o->mode, "surface | volume");
     app->add_option("--iso", o->iso, "isovalue (surface mode; default opacity ramp in volume mode)");
     app->add_option("--color", o->color, "colour by this measure (k1, k2, mean, gauss, total, ...)");
-    app->add_option("--tf", o->tf, "transfer function JSON file (docs/readme/render.md)");
+    app->add_option("--tf", o->tf, "transfer function JSON file (README: Transfer-function JSON)");
     app->add_option("--preset", o->preset,
                     "transfer-function preset: k1 k2 mean gauss total flowline curvedness k1k2 "
                     "contours k1k2-contours npr total-contours (default: total)");

@@ -134,7 +134,7 @@ struct Claim {
 };
 }  // namespace
 
-// The documented properties of the named kernels (docs/readme/kernels.md), as computed
+// The documented properties of the named kernels (README, Kernels and filter sets), as computed
 // from their tables. Möller's notation: d-D, C^M, k-EF.
 TEST(KernelProperties, DocumentedNamedKernels) {
     const std::map<std::string, Claim> claims = {

@@ -153,7 +153,7 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
     std::printf("[mcf] observed order %.2f (zero crossing), %.2f (volume)\n", order, orderVolume);
     // Measured 4.5 and 1.6. The scheme promises O(dx^2) in space and O(dt) = O(dx^2) in time,
     // but per-step effects (renormalisation) put a floor near 1e-4 world under it at finer
-    // grids (docs/readme/levelset-study.md), so the bound asserts the "at least linear".
+    // grids (README, level sets and stability study), so the bound asserts the "at least linear".
     EXPECT_GE(order, 0.8);
     EXPECT_GE(orderVolume, 0.8);
     fs::remove_all(dir);
