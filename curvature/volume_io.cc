@@ -697,9 +697,16 @@ openvdb::FloatGrid::Ptr denseVolumeGrid(const std::vector<double>& values,
         for (int c = 0; c < 3; ++c) m(c, r) = A(r, c);
         m(3, r) = t[r];
     }
-    openvdb::math::AffineMap::Ptr affine(new openvdb::math::AffineMap(m));
-    grid->setTransform(openvdb::math::Transform::Ptr(
-        new openvdb::math::Transform(openvdb::math::simplify(affine))));
+    try {  // OpenVDB refuses nearly singular maps (|det| ~ 1e-8, tiny scales) with its own
+           // exceptions
+        openvdb::math::AffineMap::Ptr affine(new openvdb::math::AffineMap(m));
+        grid->setTransform(openvdb::math::Transform::Ptr(
+            new openvdb::math::Transform(openvdb::math::simplify(affine))));
+    } catch (const openvdb::Exception& e) {
+        throw IoError(detail::concat(source, ": the index-to-world map is nearly singular "
+                                     "(determinant ", A.determinant(), "; OpenVDB: ", e.what(),
+                                     ") [hint: check the voxel size / space directions]"));
+    }
     grid->setName(name);
     grid->setGridClass(openvdb::GRID_FOG_VOLUME);
     if (minValue) *minValue = lo;
