@@ -88,5 +88,5 @@ TEST(FuzzRegressions, EveryCrashInputIsNowATypedErrorOrARead) {
     openvdb::initialize();
     const auto [files, ok] = replay("regressions");
     (void)ok;
-    EXPECT_GE(files, 0);
+    EXPECT_GE(files, 2);  // nifti: nearly-singular-sform, tiny-scale-qform
 }
