@@ -226,11 +226,10 @@ double creaseOffsetVoxels(const openvdb::FloatGrid& phi, const CreaseSample& c) 
     return best;
 }
 
-ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth) {
+std::vector<Vec3d> zeroCrossingPoints(const openvdb::FloatGrid& phi) {
     const double dx = phi.voxelSize()[0];
-    ShapeError e;
-    double sumSq = 0.0;
     auto acc = phi.getConstAccessor();
+    std::vector<Vec3d> out;
     for (auto it = phi.cbeginValueOn(); it; ++it) {
         const double p = *it;
         if (!(std::abs(p) < dx)) continue;
@@ -243,8 +242,17 @@ ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth) {
             g[a] = (acc.getValue(qp) - acc.getValue(qm)) / (2.0 * dx);
         }
         const double g2 = g.lengthSqr();
-        if (!(g2 > 0.0)) continue;
-        const Vec3d x = phi.transform().indexToWorld(ijk) - g * (p / g2);  // onto phi = 0
+        if (!(g2 > 0.0) || !std::isfinite(g2)) continue;
+        out.push_back(phi.transform().indexToWorld(ijk) - g * (p / g2));  // onto phi = 0
+    }
+    return out;
+}
+
+ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth) {
+    const double dx = phi.voxelSize()[0];
+    ShapeError e;
+    double sumSq = 0.0;
+    for (const Vec3d& x : zeroCrossingPoints(phi)) {
         const double d = std::abs(sceneDistance(truth, x)) / dx;
         sumSq += d * d;
         e.maxVoxels = std::max(e.maxVoxels, d);

@@ -87,6 +87,11 @@ struct ShapeError {
 };
 ShapeError shapeError(const openvdb::FloatGrid& phi, const SceneSpec& truth);
 
+/// @brief The zero crossing of `phi` as points: every interface voxel (|phi| < dx) projected
+/// onto phi = 0 along its central-difference gradient (voxels with a zero or non-finite
+/// gradient are left out). What shapeError measures; the studies measure radii with it.
+std::vector<openvdb::Vec3d> zeroCrossingPoints(const openvdb::FloatGrid& phi);
+
 /// @brief A polygon mesh as read from a file, fanned into triangles (world coordinates).
 struct TriangleMesh {
     std::vector<openvdb::Vec3s> points;

@@ -62,33 +62,9 @@ std::vector<double> parseNumbers(const std::string& s, const char* option, doubl
     return v;
 }
 
-/// A zero-crossing point: an interface voxel (|phi| < dx) projected onto phi = 0 along the
-/// central-difference gradient (as levelset::shapeError does).
-std::vector<Vec3d> zeroCrossing(const openvdb::FloatGrid& phi) {
-    const double dx = phi.voxelSize()[0];
-    auto acc = phi.getConstAccessor();
-    std::vector<Vec3d> out;
-    for (auto it = phi.cbeginValueOn(); it; ++it) {
-        const double p = *it;
-        if (!(std::abs(p) < dx)) continue;
-        const openvdb::Coord ijk = it.getCoord();
-        Vec3d g;
-        for (int a = 0; a < 3; ++a) {
-            openvdb::Coord qp = ijk, qm = ijk;
-            qp[a] += 1;
-            qm[a] -= 1;
-            g[a] = (acc.getValue(qp) - acc.getValue(qm)) / (2.0 * dx);
-        }
-        const double g2 = g.lengthSqr();
-        if (!(g2 > 0.0) || !std::isfinite(g2)) continue;
-        out.push_back(phi.transform().indexToWorld(ijk) - g * (p / g2));
-    }
-    return out;
-}
-
 /// Mean distance of the zero crossing from the origin (world units).
 double meanRadius(const openvdb::FloatGrid& phi) {
-    const std::vector<Vec3d> pts = zeroCrossing(phi);
+    const std::vector<Vec3d> pts = levelset::zeroCrossingPoints(phi);
     double sum = 0.0;
     for (const Vec3d& x : pts) sum += x.length();
     return pts.empty() ? std::nan("") : sum / double(pts.size());
@@ -138,7 +114,7 @@ EdgeMeasures measureEdges(const openvdb::FloatGrid& phi, const levelset::SceneSp
     const double dx = phi.voxelSize()[0];
     EdgeMeasures m;
     double face2 = 0.0, edge2 = 0.0;
-    for (const Vec3d& x : zeroCrossing(phi)) {
+    for (const Vec3d& x : levelset::zeroCrossingPoints(phi)) {
         const double d = levelset::sceneDistance(truth, x) / dx;
         const double e = csgEdgeDistance(x) / dx;
         if (e < kEdgeZoneVoxels) {

@@ -16,6 +16,7 @@
 #include "curvature/kernel.h"
 #include "experiments/common/sweep.h"
 #include "tests/support/process.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace curvflow;
@@ -23,17 +24,9 @@ using curvflow::experiments::CsvTable;
 using curvflow::experiments::readCsv;
 using curvflow::test::runCurvflow;
 
-namespace {
+using curvflow::test::TempDir;
 
-struct TempDir {
-    fs::path path;
-    explicit TempDir(const std::string& name)
-        : path(fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()))) {
-        fs::remove_all(path);
-        fs::create_directories(path);
-    }
-    ~TempDir() { fs::remove_all(path); }
-};
+namespace {
 
 /// Row of `t` whose columns `keys` hold `values`; -1 if none.
 int findRow(const CsvTable& t, const std::vector<std::pair<std::string, std::string>>& keys) {

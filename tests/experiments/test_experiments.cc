@@ -17,22 +17,15 @@
 #include "levelset/scenes.h"
 #include "render/image_io.h"
 #include "tests/support/process.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace curvflow;
 using curvflow::test::runCurvflow;
 
-namespace {
+using curvflow::test::TempDir;
 
-struct TempDir {
-    fs::path path;
-    explicit TempDir(const std::string& name)
-        : path(fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()))) {
-        fs::remove_all(path);
-        fs::create_directories(path);
-    }
-    ~TempDir() { fs::remove_all(path); }
-};
+namespace {
 
 std::vector<std::string> csvHeader(const fs::path& csv) {
     std::ifstream in(csv);

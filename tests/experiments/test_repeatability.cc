@@ -20,6 +20,7 @@
 #include "experiments/common/sweep.h"
 #include "render/image_io.h"
 #include "tests/support/process.h"
+#include "tests/support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace curvflow;
@@ -27,17 +28,9 @@ using curvflow::test::curvflowBinary;
 using curvflow::test::runCommand;
 using curvflow::test::runCurvflow;
 
-namespace {
+using curvflow::test::TempDir;
 
-struct TempDir {
-    fs::path path;
-    explicit TempDir(const std::string& name)
-        : path(fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()))) {
-        fs::remove_all(path);
-        fs::create_directories(path);
-    }
-    ~TempDir() { fs::remove_all(path); }
-};
+namespace {
 
 std::string slurp(const fs::path& p) {
     std::ifstream in(p, std::ios::binary);
