@@ -61,6 +61,34 @@ void ProbeT<S>::setTable(WeightTable& table, const Kernel1D& k) {
 }
 
 template <int S>
+double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
+    // Partition of unity: the S weight polynomials sum to the constant 1 (coefficient-wise).
+    for (int i = 0; i <= table.degree; ++i) {
+        double sum = 0.0;
+        for (int j = 0; j < S; ++j) sum += table.c[i][j];
+        if (std::abs(sum - (i == 0 ? 1.0 : 0.0)) > 1e-12) return 0.0;
+    }
+    // l(t) = sum_j |w_j(t)| on [0, 1]: its largest sample on a grid of N + 1 points plus the
+    // largest change between grid points (Lipschitz bound sum_j sum_i i |c_ij| over half a
+    // grid step) is a rigorous upper bound. The 3D weights are products: L = l^3.
+    constexpr int kN = 4096;
+    double lip = 0.0;
+    for (int i = 1; i <= table.degree; ++i) {
+        for (int j = 0; j < S; ++j) lip += i * std::abs(table.c[i][j]);
+    }
+    double l = 0.0;
+    double w[S];
+    for (int k = 0; k <= kN; ++k) {
+        weights(table, static_cast<double>(k) / kN, w);
+        double sum = 0.0;
+        for (int j = 0; j < S; ++j) sum += std::abs(w[j]);
+        l = std::max(l, sum);
+    }
+    l += lip * 0.5 / kN;
+    return l * l * l;
+}
+
+template <int S>
 inline void ProbeT<S>::weights(const WeightTable& table, double t, double* w) {
     for (int j = 0; j < S; ++j) w[j] = table.c[table.degree][j];
     for (int i = table.degree - 1; i >= 0; --i) {
@@ -82,6 +110,7 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     mJ = A.inverse();
     mIndexOffset = -(mJ * t);
     for (double& c : mCube) c = 0.0;
+    mValueL1 = valueBoundFactor(mTable[0]);
 }
 
 template <int S>
@@ -126,7 +155,12 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
                             double* dst = mCube + ((x0 + x) * S + (y0 + y)) * S + z0;
                             for (int z = 0; z < nz; ++z) dst[z] = data[base + z];
                             if (!dense) {
-                                for (int z = 0; z < nz; ++z) allActive &= mask.isOn(base + z);
+                                // the z-run's nz bits lie in one byte of the mask: the
+                                // leaf row (x, y) is bits [8 (8x + y), 8 (8x + y) + 8)
+                                const unsigned row =
+                                    mask.template getWord<std::uint8_t>(base >> 3);
+                                const unsigned bits = ((1u << nz) - 1u) << (base & 7u);
+                                allActive &= (row & bits) == bits;
                             }
                         }
                     }
@@ -146,7 +180,42 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
         }
     }
     mCubeAllActive = allActive;
+    mCubeRangeValid = false;
     mCachedLo = lo;
+}
+
+template <int S>
+bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
+                                std::uint32_t& flags) {
+    constexpr double kFar = 1e9;
+    if (mValueL1 <= 0.0 ||
+        !(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
+        return false;
+    }
+    const openvdb::Coord c(static_cast<int>(std::floor(xIndex[0])) - S / 2 + 1,
+                           static_cast<int>(std::floor(xIndex[1])) - S / 2 + 1,
+                           static_cast<int>(std::floor(xIndex[2])) - S / 2 + 1);
+    if (c != mCachedLo) fetch(c);
+    flags = mCubeAllActive ? kProbeOk : kOutsideBand;
+    if (!mCubeRangeValid) {
+        double m = mCube[0], M = mCube[0];
+        bool nan = false;
+        for (double v : mCube) {
+            m = std::min(m, v);
+            M = std::max(M, v);
+            nan |= std::isnan(v);
+        }
+        mCubeMin = m;
+        mCubeMax = M;
+        mCubeHasNaN = nan;
+        mCubeRangeValid = true;
+    }
+    if (mCubeHasNaN) return false;
+    const double mid = 0.5 * (mCubeMin + mCubeMax);
+    const double half = 0.5 * (mCubeMax - mCubeMin) * mValueL1;
+    lo = mid - half;
+    hi = mid + half;
+    return true;
 }
 
 template <int S>

@@ -66,6 +66,17 @@ public:
     Eigen::Vector3d indexFromWorld(const Eigen::Vector3d& xWorld) const {
         return mJ * xWorld + mIndexOffset;
     }
+    /// @brief Bounds on the filtered value at every point of the lattice cell containing
+    /// xIndex: with m, M the footprint's smallest and largest voxel value and L the value
+    /// kernel's largest 3D absolute weight sum (1 for non-negative kernels),
+    ///   value in [mid - L (M - m)/2, mid + L (M - m)/2],  mid = (m + M)/2.
+    /// Fetches (and caches) the footprint like atIndex; `flags` gets kOutsideBand likewise.
+    /// @return false (no bound) when the value kernel is not a partition of unity, the point
+    /// is absurdly far, or the footprint holds a NaN.
+    bool cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
+                         std::uint32_t& flags);
+    /// @brief L of cellValueBounds (a rigorous upper bound); 0 when it gives no bounds.
+    double valueAbsWeightSum() const { return mValueL1; }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
     std::uint64_t fetchCount() const { return mFetches; }
 
@@ -80,6 +91,7 @@ private:
         double c[kMaxDegree + 1][S] = {};
     };
     static void setTable(WeightTable& table, const Kernel1D& k);
+    static double valueBoundFactor(const WeightTable& table);
     static void weights(const WeightTable& table, double t, double* w);
     void fetch(const openvdb::Coord& lo);
 
@@ -93,6 +105,10 @@ private:
     std::uint64_t mFetches = 0;
     openvdb::Coord mCachedLo{std::numeric_limits<int>::max()};
     bool mCubeAllActive = true;
+    bool mCubeRangeValid = false;               // mCubeMin/Max describe the cached cube
+    double mCubeMin = 0.0, mCubeMax = 0.0;
+    bool mCubeHasNaN = false;
+    double mValueL1 = 0.0;                      // cellValueBounds' L (0: no bounds)
     alignas(32) double mCube[S * S * S];        // [x][y][z], z fastest (the leaf buffer's order)
 };
 

@@ -84,6 +84,7 @@ struct Setup {
     Eigen::Vector3d lightCamera;
     int probeRadius = 2;
     double distanceFactor = 0.0;  ///< > 0: sphere tracing, lattice steps per world unit of |f|
+    bool skipCells = false;       ///< volume: skipTransparentCells applies (opacity over Value)
 };
 
 Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) {
@@ -156,27 +157,51 @@ Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) 
 
     curvature::Probe probe(grid, s.filters);  // validates the filter set against the grid
     u.probeRadius = probe.radius();
-
-    // Active topology, dilated by the probe radius as a box (every voxel a sample's footprint
-    // can touch): samples outside it see only inactive (background) voxels.
-    u.mask = BoolTree::Ptr(new BoolTree(grid.tree(), false, openvdb::TopologyCopy()));
-    if (u.probeRadius > 0) {
-        openvdb::tools::dilateActiveValues(*u.mask, u.probeRadius,
-                                           openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                           openvdb::tools::IGNORE_TILES);
+    const bool bounded =
+        probe.visit([](auto& p) { return p.valueAbsWeightSum() > 0.0; });
+    if (s.mode == Mode::Volume && s.skipTransparentCells && bounded) {
+        // only an opacity table over Value can make a whole cell transparent
+        for (const Stage& st : u.s.transfer.opacityStages()) {
+            if (st.kind != Stage::Kind::OpacityTable) continue;
+            for (int i = 0; i < st.table.dimension(); ++i) {
+                u.skipCells |= st.table.axis(i).measure == Measure::Value;
+            }
+        }
     }
-    u.mask->root().evalActiveBoundingBox(u.bbox, /*visitVoxels=*/false);
-    u.bbox.max().offset(1);  // node bboxes become [origin, origin + dim]
+
+    u.mask = BoolTree::Ptr(new BoolTree(grid.tree(), false, openvdb::TopologyCopy()));
+    if (s.mode == Mode::Volume) {
+        // A volume-mode sample whose footprint leaves the active voxels is transparent, so only
+        // samples in active cells matter (the cell is part of its own footprint): the active
+        // topology itself, and within its bounding box [m, M] only x in [m + r - 1, M - r + 1]
+        // (cell i0 has footprint [i0 - r + 1, i0 + r]). Skipping the rest changes no pixel.
+        openvdb::CoordBBox active;
+        grid.tree().evalActiveVoxelBoundingBox(active);
+        u.bbox = openvdb::CoordBBox(active.min().offsetBy(u.probeRadius - 1),
+                                    active.max().offsetBy(1 - u.probeRadius));
+    } else {
+        // Surface mode: the active topology dilated by the probe radius as a box (every voxel
+        // a sample's footprint can touch): samples outside it see only inactive (background)
+        // voxels, which hold no crossing in a level set's band.
+        if (u.probeRadius > 0) {
+            openvdb::tools::dilateActiveValues(*u.mask, u.probeRadius,
+                                               openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                               openvdb::tools::IGNORE_TILES);
+        }
+        u.mask->root().evalActiveBoundingBox(u.bbox, /*visitVoxels=*/false);
+        u.bbox.max().offset(1);  // node bboxes become [origin, origin + dim]
+    }
     return u;
 }
 
 /// Per-ray counters, summed per tile in pixel order (deterministic).
 struct Counters {
     std::uint64_t rays = 0, hits = 0, samples = 0, refine = 0, shade = 0, early = 0, outside = 0;
+    std::uint64_t transparent = 0;
     double marched = 0.0, skipped = 0.0;
     void add(const Counters& o) {
         rays += o.rays; hits += o.hits; samples += o.samples; refine += o.refine;
-        shade += o.shade; early += o.early; outside += o.outside;
+        shade += o.shade; early += o.early; outside += o.outside; transparent += o.transparent;
         marched += o.marched; skipped += o.skipped;
     }
 };
@@ -409,6 +434,21 @@ private:
             for (double k = k0; k <= k1 && !done; k += 1.0) {
                 const double t = k * h;
                 ++c.samples;
+                if (mU.skipCells && !mTrace) {
+                    // Whole cells whose value bound lies where the opacity is 0: no probe.
+                    double lo = 0.0, hi = 0.0;
+                    std::uint32_t flags = 0;
+                    if (mProbe.cellValueBounds(mProbe.indexFromWorld(ray.at(t)), lo, hi, flags)) {
+                        if (flags & curvature::kOutsideBand) {
+                            ++c.outside;
+                            continue;
+                        }
+                        if (mU.s.transfer.opacityZeroOverValues(lo, hi)) {
+                            ++c.transparent;
+                            continue;
+                        }
+                    }
+                }
                 if (preTest) {
                     // Opacity first, from the cheaper derivatives it needs; most samples stop here.
                     const curvature::Sample s0 = mProbe.atWorld(ray.at(t), mU.opacityNeed);
@@ -531,6 +571,7 @@ Image render(const openvdb::FloatGrid& grid, const RenderSettings& settings, Ren
         stats->shadeProbes = total.shade;
         stats->earlyTerminations = total.early;
         stats->outsideBand = total.outside;
+        stats->transparentCells = total.transparent;
         stats->lengthMarchedWorld = total.marched;
         stats->lengthSkippedWorld = total.skipped;
         stats->threads = threads;

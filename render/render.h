@@ -77,6 +77,11 @@ struct RenderSettings {
     /// max(1, floor(0.8 |f - iso| / step)) lattice steps at a time (sphere tracing on the
     /// sample lattice). Other grids always take single steps.
     bool distanceStepping = true;
+    /// @brief Volume mode: skip, without probing, every sample whose lattice cell provably
+    /// has zero opacity (the footprint's value range, widened by the value kernel's absolute
+    /// weight sum, lies where an opacity table over Value is 0; Probe::cellValueBounds). Exact:
+    /// the image is the same with it off (tests); only the counters differ.
+    bool skipTransparentCells = true;
 };
 
 /// @brief Counters of one render (sums over all rays; integers are exact).
@@ -89,6 +94,7 @@ struct RenderStats {
     std::uint64_t shadeProbes = 0;    ///< full (Hessian) probes used for shading / AOVs
     std::uint64_t earlyTerminations = 0;  ///< volume: rays stopped at opacityCutoff
     std::uint64_t outsideBand = 0;    ///< samples whose footprint left the active voxels
+    std::uint64_t transparentCells = 0;  ///< volume: samples skipped by skipTransparentCells
     double lengthMarchedWorld = 0.0;  ///< ray length inside active spans
     double lengthSkippedWorld = 0.0;  ///< ray length inside the bounding box but skipped
     int threads = 1;                  ///< threads used

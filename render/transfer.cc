@@ -327,6 +327,7 @@ Table Table::make1D(const Axis& a, int n, int channels, std::vector<double> data
     t.mAxis[1] = a;
     t.mN[0] = n;
     t.mData = std::move(data);
+    t.buildPrefix();
     return t;
 }
 
@@ -349,7 +350,41 @@ Table Table::make2D(const Axis& a, const Axis& b, int na, int nb, int channels,
     t.mN[0] = na;
     t.mN[1] = nb;
     t.mData = std::move(data);
+    t.buildPrefix();
     return t;
+}
+
+void Table::buildPrefix() {
+    for (int a = 0; a < mDim; ++a) {
+        const int n = mN[a], other = mDim == 2 ? mN[1 - a] : 1;
+        mPositive[a].assign(std::size_t(n) + 1, 0);
+        for (int k = 0; k < n; ++k) {
+            bool positive = false;
+            for (int o = 0; o < other && !positive; ++o) {
+                const int i = a == 0 ? k : o, j = a == 0 ? o : k;
+                positive = mData[(std::size_t(j) * mN[0] + i) * mChannels] > 0.0;
+            }
+            mPositive[a][k + 1] = mPositive[a][k] + (positive ? 1 : 0);
+        }
+    }
+}
+
+bool Table::nonPositiveOver(int a, double lo, double hi) const {
+    if (a < 0 || a >= mDim || !(lo <= hi)) return false;
+    const Axis& ax = mAxis[a];
+    const int n = mN[a];
+    // node coordinates of lo and hi, clamped as lookup() clamps: a lookup at node coordinate
+    // u weighs nodes floor(u) and ceil(u) only (the other node of its cell gets weight 0), so
+    // nodes floor(u_lo) .. ceil(u_hi) are all that values in [lo, hi] can see
+    const auto node = [&](double x) {
+        double u = (x - ax.lo) / (ax.hi - ax.lo) * (n - 1);
+        if (!(u > 0.0)) u = 0.0;
+        if (u > n - 1) u = n - 1;
+        return u;
+    };
+    const int i0 = static_cast<int>(std::floor(node(lo)));
+    const int i1 = static_cast<int>(std::ceil(node(hi)));
+    return mPositive[a][i1 + 1] - mPositive[a][i0] == 0;
 }
 
 namespace {
@@ -655,6 +690,18 @@ double TransferFunction::opacity(const MeasureValues& m) const {
         }
     }
     return a;
+}
+
+bool TransferFunction::opacityZeroOverValues(double lo, double hi) const {
+    for (const Stage& s : mOpacity) {
+        if (s.kind != Stage::Kind::OpacityTable) continue;
+        for (int a = 0; a < s.table.dimension(); ++a) {
+            if (s.table.axis(a).measure == Measure::Value && s.table.nonPositiveOver(a, lo, hi)) {
+                return true;  // opacities multiply: one zero stage makes the sample transparent
+            }
+        }
+    }
+    return false;
 }
 
 double TransferFunction::correctedOpacity(const MeasureValues& m) const {

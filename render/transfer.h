@@ -55,12 +55,20 @@ public:
     void lookup(const curvature::MeasureValues& m, double* out) const {
         lookup(m[mAxis[0].measure], mDim == 2 ? m[mAxis[1].measure] : 0.0, out);
     }
+    /// @brief True when channel 0 is <= 0 at every lookup whose coordinate on axis `i` lies in
+    /// [lo, hi], whatever the other coordinate: every node of the cells spanning [lo, hi] is
+    /// <= 0 (interpolation then stays <= 0). O(1). False for NaN bounds.
+    bool nonPositiveOver(int i, double lo, double hi) const;
 
 private:
     int mDim = 0, mChannels = 0;
     Axis mAxis[2];
     int mN[2] = {1, 1};
     std::vector<double> mData;
+    /// Per axis: mPositive[a][k] = how many of the node slices 0..k-1 along axis a hold a
+    /// channel-0 value > 0 (prefix counts for nonPositiveOver).
+    std::vector<int> mPositive[2];
+    void buildPrefix();
 };
 
 /// @brief How a colour stage combines with the colour so far.
@@ -141,6 +149,11 @@ public:
     double opacity(const curvature::MeasureValues& m) const;
     /// @brief opacity() corrected for the step: 1 - (1 - a)^(step/refStep).
     double correctedOpacity(const curvature::MeasureValues& m) const;
+    /// @brief True when opacity() is 0 for every sample whose value lies in [lo, hi], whatever
+    /// its other measures: some opacity table over Value is <= 0 on that whole range. The
+    /// volume renderer skips such cells without probing them (exact: same image). False when
+    /// no stage decides it from the value alone (Levoy ramps depend on |g|).
+    bool opacityZeroOverValues(double lo, double hi) const;
 
 private:
     std::vector<Stage> mColor, mOpacity;

@@ -3,6 +3,7 @@
 /// @brief `curvflow bench render`: the raycaster against teem-miter (Teem's mite/hoover) on the
 /// same Marschner-Lobb 41^3 NRRD, kernels, step, image size and transfer functions, in the
 /// same run (volume mode); and surface mode on a level set of the head CT's bone surface.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -37,6 +38,7 @@ struct BenchRenderOptions {
     std::string surfaceInput = ".cache/data/ct-head.nrrd";
     double surfaceIso = 300.0;
     bool noTeem = false;
+    std::vector<std::string> parts = {"volume", "surface"};  ///< which halves to run
 };
 
 constexpr int kTableNodes = 256;
@@ -102,147 +104,155 @@ int runBench(const BenchRenderOptions& o, const CLI::App& app, const GlobalOptio
     const Eigen::Vector2i size = parseSize(o.size);
     auto& results = manifest.results();
 
+    const auto want = [&](const char* part) {
+        return std::find(o.parts.begin(), o.parts.end(), part) != o.parts.end();
+    };
     // ---- volume mode: Marschner-Lobb 41^3 vs teem-miter ----
-    auto ml = curvature::sampleFieldOnBox(curvature::MarschnerLobb(), 41, Eigen::Vector3d(-1, -1, -1),
-                                          Eigen::Vector3d(1, 1, 1));
-    const fs::path mlPath = dir / "ml41.nrrd";
-    curvature::writeNrrd(mlPath, *ml);
-    writeMiteTables(dir);
-    const Eigen::Vector3d eye(4.0, 3.0, 2.5);
-    const double fov = 30.0;
-    render::RenderSettings s;
-    s.camera = render::Camera::perspective(eye, Eigen::Vector3d::Zero(), {0, 0, 1}, fov, size);
-    s.mode = render::Mode::Volume;
-    s.filters = curvature::FilterSet::fromSpec("bspline3");
-    s.inside = curvature::Inside::Higher;  // Teem's sign (-side 1)
-    s.shading = render::Shading::Phong;
-    s.transfer = curvflowTables();
-    s.stepVoxels = o.stepWorld / 0.05;
-    s.refStepVoxels = s.stepVoxels;  // -ref = -step: no correction on either side
-    s.refineVoxels = std::min(1e-3, s.stepVoxels);
-    s.opacityCutoff = 0.99;
+    if (want("volume")) {
+        auto ml = curvature::sampleFieldOnBox(curvature::MarschnerLobb(), 41, Eigen::Vector3d(-1, -1, -1),
+                                              Eigen::Vector3d(1, 1, 1));
+        const fs::path mlPath = dir / "ml41.nrrd";
+        curvature::writeNrrd(mlPath, *ml);
+        writeMiteTables(dir);
+        const Eigen::Vector3d eye(4.0, 3.0, 2.5);
+        const double fov = 30.0;
+        render::RenderSettings s;
+        s.camera = render::Camera::perspective(eye, Eigen::Vector3d::Zero(), {0, 0, 1}, fov, size);
+        s.mode = render::Mode::Volume;
+        s.filters = curvature::FilterSet::fromSpec("bspline3");
+        s.inside = curvature::Inside::Higher;  // Teem's sign (-side 1)
+        s.shading = render::Shading::Phong;
+        s.transfer = curvflowTables();
+        s.stepVoxels = o.stepWorld / 0.05;
+        s.refStepVoxels = s.stepVoxels;  // -ref = -step: no correction on either side
+        s.refineVoxels = std::min(1e-3, s.stepVoxels);
+        s.opacityCutoff = 0.99;
 
-    std::printf("volume mode: Marschner-Lobb 41^3, %dx%d, step %g world, bspline3 set, "
-                "mean-curvature colour x value opacity\n",
-                size.x(), size.y(), o.stepWorld);
-    nlohmann::json vol;
-    for (int threads : {1, 2}) {
-        s.threads = threads;
-        std::vector<double> secs;
-        render::RenderStats st;
-        render::Image img;
-        for (int r = 0; r < o.repeats; ++r) {
-            img = render::render(*ml, s, &st);
-            secs.push_back(st.seconds);
-        }
-        const double sec = median(secs);
-        const double perThread = st.samples / sec / threads;
-        std::printf("  curvflow  %d thread(s): %.3f s, %llu samples, %.2f M samples/s/thread\n",
-                    threads, sec, (unsigned long long)st.samples, perThread * 1e-6);
-        vol["curvflow_threads_" + std::to_string(threads)] = {
-            {"seconds", sec}, {"samples", st.samples}, {"samples_per_second_per_thread", perThread},
-            {"shade_probes", st.shadeProbes}, {"early_terminations", st.earlyTerminations}};
-        if (threads == 1) {
-            render::writeExr(dir / "ml-curvflow.exr", img, render::renderMetadata(*ml, s, &st));
-            render::writePng(dir / "ml-curvflow.png", img);
-        }
-    }
-    const double oursSec = vol["curvflow_threads_1"]["seconds"].get<double>();
-    const double oursRate = vol["curvflow_threads_1"]["samples_per_second_per_thread"].get<double>();
-    if (!o.noTeem && runQuiet("command -v teem-miter")) {
-        std::ostringstream cmd;
-        cmd << "teem-miter -i " << shellQuote(mlPath.string()) << " -txf "
-            << shellQuote((dir / "txf-opacity.nrrd").string()) << " "
-            << shellQuote((dir / "txf-mcurv.nrrd").string()) << " -fr " << eye.x() << " "
-            << eye.y() << " " << eye.z() << " -at 0 0 0 -up 0 0 1 -dn -2 -di 0 -df 2 -ar -fv "
-            << fov << " -is " << size.x() << " " << size.y()
-            << " -k00 cubic:1,0 -k11 cubicd:1,0 -k22 cubicdd:1,0 -side 1 -step " << o.stepWorld
-            << " -ref " << o.stepWorld << " -n1 0.99 -nt 1 -o "
-            << shellQuote((dir / "ml-teem.nrrd").string()) << " > "
-            << shellQuote((dir / "teem-miter.log").string()) << " 2>&1";
-        std::vector<double> secs;
-        bool ok = true;
-        for (int r = 0; r < o.repeats && ok; ++r) {
-            WallTimer t;
-            ok = std::system(cmd.str().c_str()) == 0;
-            secs.push_back(t.seconds());
-        }
-        if (ok) {
+        std::printf("volume mode: Marschner-Lobb 41^3, %dx%d, step %g world, bspline3 set, "
+                    "mean-curvature colour x value opacity\n",
+                    size.x(), size.y(), o.stepWorld);
+        nlohmann::json vol;
+        for (int threads : {1, 2}) {
+            s.threads = threads;
+            std::vector<double> secs;
+            render::RenderStats st;
+            render::Image img;
+            for (int r = 0; r < o.repeats; ++r) {
+                img = render::render(*ml, s, &st);
+                secs.push_back(st.seconds);
+            }
             const double sec = median(secs);
-            const std::string log = readFile(dir / "teem-miter.log");
-            // "rendering time = T secs", "sampling rate = R Khz" (its own count of samples).
-            double teemRender = 0.0, teemKhz = 0.0;
-            if (auto p = log.rfind("rendering time = "); p != std::string::npos)
-                teemRender = std::atof(log.c_str() + p + 17);
-            if (auto p = log.rfind("sampling rate = "); p != std::string::npos)
-                teemKhz = std::atof(log.c_str() + p + 16);
-            std::printf("  teem-miter 1 thread:  render %.3f s, %.2f M samples/s (its count)\n",
-                        teemRender, teemKhz * 1e-3);
-            std::printf("  ratio curvflow/teem samples/s per thread: %.2fx; render time "
-                        "teem/curvflow (1 thread): %.2fx\n",
-                        oursRate / (teemKhz * 1e3), teemRender / oursSec);
-            vol["teem_render_seconds"] = teemRender;
-            vol["teem_samples_per_second"] = teemKhz * 1e3;
-            std::printf("  teem-miter 1 thread:  %.3f s wall (process and volume load included)\n",
-                        sec);
-            vol["teem_miter"] = {{"wall_seconds", sec}, {"command", cmd.str()}};
-            vol["render_time_ratio_teem_over_curvflow_1_thread"] = teemRender / oursSec;
-        } else {
-            std::printf("  teem-miter failed: see %s\n", (dir / "teem-miter.log").string().c_str());
-            vol["teem_miter"] = {{"failed", true}, {"command", cmd.str()}};
+            const double perThread = st.samples / sec / threads;
+            std::printf("  curvflow  %d thread(s): %.3f s, %llu samples, %.2f M samples/s/thread\n",
+                        threads, sec, (unsigned long long)st.samples, perThread * 1e-6);
+            vol["curvflow_threads_" + std::to_string(threads)] = {
+                {"seconds", sec}, {"samples", st.samples}, {"samples_per_second_per_thread", perThread},
+                {"shade_probes", st.shadeProbes}, {"early_terminations", st.earlyTerminations},
+                {"transparent_cell_skips", st.transparentCells}, {"outside_band", st.outsideBand}};
+            if (threads == 1) {
+                render::writeExr(dir / "ml-curvflow.exr", img, render::renderMetadata(*ml, s, &st));
+                render::writePng(dir / "ml-curvflow.png", img);
+            }
         }
-    } else {
-        std::printf("  teem-miter not run (missing or --no-teem)\n");
+        const double oursSec = vol["curvflow_threads_1"]["seconds"].get<double>();
+        const double oursRate = vol["curvflow_threads_1"]["samples_per_second_per_thread"].get<double>();
+        if (!o.noTeem && runQuiet("command -v teem-miter")) {
+            std::ostringstream cmd;
+            cmd << "teem-miter -i " << shellQuote(mlPath.string()) << " -txf "
+                << shellQuote((dir / "txf-opacity.nrrd").string()) << " "
+                << shellQuote((dir / "txf-mcurv.nrrd").string()) << " -fr " << eye.x() << " "
+                << eye.y() << " " << eye.z() << " -at 0 0 0 -up 0 0 1 -dn -2 -di 0 -df 2 -ar -fv "
+                << fov << " -is " << size.x() << " " << size.y()
+                << " -k00 cubic:1,0 -k11 cubicd:1,0 -k22 cubicdd:1,0 -side 1 -step " << o.stepWorld
+                << " -ref " << o.stepWorld << " -n1 0.99 -nt 1 -o "
+                << shellQuote((dir / "ml-teem.nrrd").string()) << " > "
+                << shellQuote((dir / "teem-miter.log").string()) << " 2>&1";
+            std::vector<double> secs;
+            bool ok = true;
+            for (int r = 0; r < o.repeats && ok; ++r) {
+                WallTimer t;
+                ok = std::system(cmd.str().c_str()) == 0;
+                secs.push_back(t.seconds());
+            }
+            if (ok) {
+                const double sec = median(secs);
+                const std::string log = readFile(dir / "teem-miter.log");
+                // "rendering time = T secs", "sampling rate = R Khz" (its own count of samples).
+                double teemRender = 0.0, teemKhz = 0.0;
+                if (auto p = log.rfind("rendering time = "); p != std::string::npos)
+                    teemRender = std::atof(log.c_str() + p + 17);
+                if (auto p = log.rfind("sampling rate = "); p != std::string::npos)
+                    teemKhz = std::atof(log.c_str() + p + 16);
+                std::printf("  teem-miter 1 thread:  render %.3f s, %.2f M samples/s (its count)\n",
+                            teemRender, teemKhz * 1e-3);
+                std::printf("  ratio curvflow/teem samples/s per thread: %.2fx; render time "
+                            "teem/curvflow (1 thread): %.2fx\n",
+                            oursRate / (teemKhz * 1e3), teemRender / oursSec);
+                vol["teem_render_seconds"] = teemRender;
+                vol["teem_samples_per_second"] = teemKhz * 1e3;
+                std::printf("  teem-miter 1 thread:  %.3f s wall (process and volume load included)\n",
+                            sec);
+                vol["teem_miter"] = {{"wall_seconds", sec}, {"command", cmd.str()}};
+                vol["render_time_ratio_teem_over_curvflow_1_thread"] = teemRender / oursSec;
+            } else {
+                std::printf("  teem-miter failed: see %s\n", (dir / "teem-miter.log").string().c_str());
+                vol["teem_miter"] = {{"failed", true}, {"command", cmd.str()}};
+            }
+        } else {
+            std::printf("  teem-miter not run (missing or --no-teem)\n");
+        }
+        vol["curvflow_samples_per_second_1_thread"] = oursRate;
+        results["volume"] = vol;
     }
-    vol["curvflow_samples_per_second_1_thread"] = oursRate;
-    results["volume"] = vol;
 
     // ---- surface mode: the CT bone surface as a level set ----
-    nlohmann::json surf;
-    const fs::path ct = fs::path(o.surfaceInput).is_absolute() ? fs::path(o.surfaceInput)
-                                                               : sourceDir() / o.surfaceInput;
-    openvdb::FloatGrid::Ptr ls;
-    std::string what;
-    if (fs::exists(ct)) {
-        ls = levelset::volumeToLevelSet(*curvature::readNrrd(ct), o.surfaceIso, true);
-        what = "head CT bone surface (" + ct.string() + " at " + std::to_string(o.surfaceIso) + ")";
-    } else {
-        ls = levelset::makeScene("sphere,voxels=260");
-        what = "scene sphere,voxels=260 (head CT not fetched: scripts/fetch-data)";
-    }
-    const std::uint64_t active = ls->activeVoxelCount();
-    std::printf("surface mode: %s, %llu active voxels, %dx%d\n", what.c_str(),
-                (unsigned long long)active, size.x(), size.y());
-    render::RenderSettings ss;
-    ss.camera = autoCamera(*ls, Eigen::Vector3d(0.3, -1.0, 0.35), {0, 0, 1}, size);
-    ss.transfer = render::TransferFunction::preset("total", 0.5 / ls->voxelSize()[0]);
-    ss.aovs = {"depth", "total"};
-    for (int threads : {1, 2}) {
-        ss.threads = threads;
-        std::vector<double> secs;
-        render::RenderStats st;
-        render::Image img;
-        for (int r = 0; r < o.repeats; ++r) {
-            img = render::render(*ls, ss, &st);
-            secs.push_back(st.seconds);
+    if (want("surface")) {
+        nlohmann::json surf;
+        const fs::path ct = fs::path(o.surfaceInput).is_absolute() ? fs::path(o.surfaceInput)
+                                                                   : sourceDir() / o.surfaceInput;
+        openvdb::FloatGrid::Ptr ls;
+        std::string what;
+        if (fs::exists(ct)) {
+            ls = levelset::volumeToLevelSet(*curvature::readNrrd(ct), o.surfaceIso, true);
+            what = "head CT bone surface (" + ct.string() + " at " + std::to_string(o.surfaceIso) + ")";
+        } else {
+            ls = levelset::makeScene("sphere,voxels=260");
+            what = "scene sphere,voxels=260 (head CT not fetched: scripts/fetch-data)";
         }
-        const double sec = median(secs);
-        std::printf("  curvflow %d thread(s): %.3f s, %llu samples, %llu hits, skipped %.0f%%\n",
-                    threads, sec, (unsigned long long)st.samples, (unsigned long long)st.hits,
-                    100 * st.lengthSkippedWorld / (st.lengthSkippedWorld + st.lengthMarchedWorld));
-        surf["curvflow_threads_" + std::to_string(threads)] = {
-            {"seconds", sec}, {"samples", st.samples}, {"hits", st.hits},
-            {"length_skipped_world", st.lengthSkippedWorld},
-            {"length_marched_world", st.lengthMarchedWorld}};
-        if (threads == 2) {
-            render::writeExr(dir / "surface.exr", img, render::renderMetadata(*ls, ss, &st));
-            render::writePng(dir / "surface.png", img);
+        const std::uint64_t active = ls->activeVoxelCount();
+        std::printf("surface mode: %s, %llu active voxels, %dx%d\n", what.c_str(),
+                    (unsigned long long)active, size.x(), size.y());
+        render::RenderSettings ss;
+        ss.camera = autoCamera(*ls, Eigen::Vector3d(0.3, -1.0, 0.35), {0, 0, 1}, size);
+        ss.transfer = render::TransferFunction::preset("total", 0.5 / ls->voxelSize()[0]);
+        ss.aovs = {"depth", "total"};
+        for (int threads : {1, 2}) {
+            ss.threads = threads;
+            std::vector<double> secs;
+            render::RenderStats st;
+            render::Image img;
+            for (int r = 0; r < o.repeats; ++r) {
+                img = render::render(*ls, ss, &st);
+                secs.push_back(st.seconds);
+            }
+            const double sec = median(secs);
+            std::printf("  curvflow %d thread(s): %.3f s, %llu samples, %llu hits, skipped %.0f%%\n",
+                        threads, sec, (unsigned long long)st.samples, (unsigned long long)st.hits,
+                        100 * st.lengthSkippedWorld / (st.lengthSkippedWorld + st.lengthMarchedWorld));
+            surf["curvflow_threads_" + std::to_string(threads)] = {
+                {"seconds", sec}, {"samples", st.samples}, {"hits", st.hits},
+                {"length_skipped_world", st.lengthSkippedWorld},
+                {"length_marched_world", st.lengthMarchedWorld}};
+            if (threads == 2) {
+                render::writeExr(dir / "surface.exr", img, render::renderMetadata(*ls, ss, &st));
+                render::writePng(dir / "surface.png", img);
+            }
         }
+        surf["input"] = what;
+        surf["active_voxels"] = active;
+        surf["goal_seconds_2_threads"] = 0.5;
+        results["surface"] = surf;
     }
-    surf["input"] = what;
-    surf["active_voxels"] = active;
-    surf["goal_seconds_2_threads"] = 0.5;
-    results["surface"] = surf;
     manifest.setStatus("ok");
     manifest.write(dir);
     return kExitOk;
@@ -263,6 +273,9 @@ Command addBenchRenderCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--surface-input", o->surfaceInput, "scalar volume for the surface benchmark");
     app->add_option("--surface-iso", o->surfaceIso, "its isovalue (CT bone: 300 HU)");
     app->add_flag("--no-teem", o->noTeem, "skip teem-miter");
+    app->add_option("--parts", o->parts, "which benchmarks to run: volume, surface (comma list)")
+        ->delimiter(',')
+        ->check(CLI::IsMember({"volume", "surface"}));
     return {app, [o, app, &global]() -> int { return runBench(*o, *app, global); }};
 }
 

@@ -172,6 +172,53 @@ TEST(Probe, IndexAndWorldAgreeAndCachedCellsRefetchNothing) {
     EXPECT_EQ(p.atWorld(xw, Need::Gradient).gradient, a.gradient);
 }
 
+// cellValueBounds: the value at any point of a cell lies in the bound, for every named set
+// (negative lobes included); non-negative kernels give the footprint's range itself.
+TEST(Probe, CellValueBoundsHoldEverywhereInTheCell) {
+    const MarschnerLobb ml;
+    const openvdb::FloatGrid::Ptr grid = sampleFieldOnBox(ml, 25, Eigen::Vector3d::Constant(-1),
+                                                          Eigen::Vector3d::Constant(1));
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> cellPick(5.0, 19.0), frac(0.0, 1.0);
+    for (const std::string& set : namedFilterSets()) {
+        SCOPED_TRACE(set);
+        Probe probe(*grid, FilterSet::fromSpec(set));
+        probe.visit([&](auto& p) {
+            ASSERT_GT(p.valueAbsWeightSum(), 0.0);  // every named value kernel is a partition of unity
+            if (set == "bspline3" || set == "bspline5") {
+                EXPECT_LT(p.valueAbsWeightSum(), 1.01);  // non-negative: L = 1 (+ the margin)
+            } else if (set == "catmull-rom") {
+                EXPECT_GT(p.valueAbsWeightSum(), 1.05);  // negative lobes widen the bound
+            }
+            for (int c = 0; c < 40; ++c) {
+                const Eigen::Vector3d cell(std::floor(cellPick(rng)), std::floor(cellPick(rng)),
+                                           std::floor(cellPick(rng)));
+                double lo = 0, hi = 0;
+                std::uint32_t flags = 0;
+                ASSERT_TRUE(p.cellValueBounds(cell + Eigen::Vector3d::Constant(0.5), lo, hi, flags));
+                EXPECT_EQ(flags, 0u);
+                double vmin = 1e300, vmax = -1e300;
+                for (int k = 0; k < 60; ++k) {  // the cell's corners and random points in it
+                    const Eigen::Vector3d f =
+                        k < 8 ? Eigen::Vector3d(k & 1, (k >> 1) & 1, (k >> 2) & 1) * (1 - 1e-12)
+                              : Eigen::Vector3d(frac(rng), frac(rng), frac(rng));
+                    const double v = p.atIndex(cell + f, Need::Value).value;
+                    vmin = std::min(vmin, v);
+                    vmax = std::max(vmax, v);
+                }
+                EXPECT_LE(lo, vmin);
+                EXPECT_GE(hi, vmax);
+            }
+        });
+    }
+    // A NaN in the footprint: no bound.
+    grid->tree().setValue(openvdb::Coord(12, 12, 12), std::nanf(""));
+    ProbeT<4> p(*grid, FilterSet::fromSpec("bspline3"));
+    double lo, hi;
+    std::uint32_t flags;
+    EXPECT_FALSE(p.cellValueBounds(Eigen::Vector3d(12.5, 12.5, 12.5), lo, hi, flags));
+}
+
 namespace {
 
 /// RMS errors of measures over points on (or near) the zero set of an SDF.

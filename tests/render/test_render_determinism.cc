@@ -9,6 +9,7 @@
 
 #include "curvature/util/error.h"
 
+#include "curvature/fields.h"
 #include "render/render.h"
 #include "tests/render/render_scenes.h"
 
@@ -122,6 +123,70 @@ TEST(DistanceStepping, SameSurfaceFewerSamples) {
     }
     std::printf("distance stepping: %llu vs %llu samples\n", (unsigned long long)traced.samples,
                 (unsigned long long)plain.samples);
+}
+
+// Volume mode on a dense Marschner-Lobb volume with a thin opacity shell over the value (as
+// the teem-miter benchmark): skipping provably transparent cells changes no pixel, for a
+// non-negative kernel and for one with negative lobes, and skips most samples.
+TEST(TransparentCells, SkippingThemChangesNoPixel) {
+    auto ml = curvature::sampleFieldOnBox(curvature::MarschnerLobb(), 25, Eigen::Vector3d(-1, -1, -1),
+                                          Eigen::Vector3d(1, 1, 1));
+    for (const char* set : {"bspline3", "catmull-rom"}) {
+        SCOPED_TRACE(set);
+        RenderSettings s;
+        s.camera = Camera::perspective({4.0, 3.0, 2.5}, {0, 0, 0}, {0, 0, 1}, 30.0, {48, 40});
+        s.mode = Mode::Volume;
+        s.filters = curvature::FilterSet::fromSpec(set);
+        s.inside = curvature::Inside::Higher;
+        s.shading = Shading::Phong;
+        s.aovs = {"depth", "mean"};
+        s.transfer = TransferFunction::colorBy(curvature::Measure::Mean, -10, 10);
+        std::vector<double> a(65);
+        for (int i = 0; i < 65; ++i) {
+            a[i] = 0.5 * std::max(0.0, 1.0 - std::abs(i / 64.0 - 0.5) / 0.05);
+        }
+        Stage o;
+        o.kind = Stage::Kind::OpacityTable;
+        o.table = Table::make1D({curvature::Measure::Value, 0.0, 1.0}, 65, 1, a);
+        s.transfer.addOpacity(o);
+        s.stepVoxels = 0.25;
+        RenderStats on, off;
+        const Image fast = render(*ml, s, &on);
+        s.skipTransparentCells = false;
+        const Image full = render(*ml, s, &off);
+        EXPECT_TRUE(identical(fast, full));
+        EXPECT_EQ(on.samples, off.samples);
+        EXPECT_EQ(on.shadeProbes, off.shadeProbes);
+        EXPECT_EQ(off.transparentCells, 0u);
+        EXPECT_GT(on.transparentCells, on.samples / 4);
+        double alpha = 0.0;
+        for (float v : fast.channel("A")) alpha += v;
+        EXPECT_GT(alpha, 100.0);
+        std::printf("%s: %llu of %llu samples skipped as transparent cells\n", set,
+                    (unsigned long long)on.transparentCells, (unsigned long long)on.samples);
+    }
+}
+
+// Volume mode marches only active cells and clips rays to the active bounding box shrunk by
+// the footprint (samples outside see inactive voxels: transparent). A far-away active voxel
+// widens that box on three sides without adding anything visible: the image must not change.
+TEST(VolumeMode, ClippingToTheFootprintBoxChangesNoPixel) {
+    auto grid = torus();
+    RenderSettings s = settings(Mode::Volume);
+    s.camera = Camera::perspective({2.2, 0.4, 1.6}, {0, 0, 0}, {0, 0, 1}, 50.0, {61, 47});
+    RenderStats tight, wide;
+    const Image a = render(*grid, s, &tight);
+    auto widened = grid->deepCopy();
+    openvdb::CoordBBox box;
+    grid->tree().evalActiveVoxelBoundingBox(box);
+    widened->tree().setValueOn(box.max().offsetBy(12), 0.5f);
+    widened->tree().setValueOn(box.min().offsetBy(-12), 0.5f);
+    const Image b = render(*widened, s, &wide);
+    EXPECT_TRUE(identical(a, b));
+    EXPECT_GT(wide.lengthMarchedWorld, tight.lengthMarchedWorld);
+    double alpha = 0.0;
+    for (float v : a.channel("A")) alpha += v;
+    EXPECT_GT(alpha, 100.0);
 }
 
 INSTANTIATE_TEST_SUITE_P(Modes, Determinism, ::testing::Values(Mode::Surface, Mode::Volume),

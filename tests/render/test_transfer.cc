@@ -67,6 +67,60 @@ TEST(Table, BadTablesThrow) {
     EXPECT_THROW(Table::make1D({Measure::Normal, -1.0, 1.0}, 2, 1, {0, 1}), ConfigError);
 }
 
+// nonPositiveOver: exactly the value ranges whose lookups stay <= 0 (checked by lookups).
+TEST(Table, NonPositiveOverMatchesLookups) {
+    // nodes at 0, 0.1, ..., 1.0; positive only at 0.5 and 0.6
+    std::vector<double> d(11, 0.0);
+    d[5] = 0.3;
+    d[6] = 0.7;
+    d[9] = -0.2;  // negative nodes count as zero opacity
+    const Table t = Table::make1D({Measure::Value, 0.0, 1.0}, 11, 1, d);
+    EXPECT_TRUE(t.nonPositiveOver(0, 0.0, 0.39));
+    EXPECT_FALSE(t.nonPositiveOver(0, 0.0, 0.41));  // the cell [0.4, 0.5] rises to node 0.5
+    EXPECT_TRUE(t.nonPositiveOver(0, 0.7, 5.0));     // clamped beyond the last node
+    EXPECT_FALSE(t.nonPositiveOver(0, 0.69, 0.9));
+    EXPECT_TRUE(t.nonPositiveOver(0, -3.0, -1.0));   // clamped to the first node
+    EXPECT_FALSE(t.nonPositiveOver(0, 0.55, 0.55));
+    EXPECT_FALSE(t.nonPositiveOver(0, std::nan(""), 0.1));
+    EXPECT_FALSE(t.nonPositiveOver(1, 0.0, 0.1));    // a 1D table has no second axis
+    // brute force: every range of a fine grid agrees with dense lookups over it
+    for (int a = 0; a <= 40; ++a) {
+        for (int b = a; b <= 40; ++b) {
+            const double lo = -0.1 + 1.2 * a / 40, hi = -0.1 + 1.2 * b / 40;
+            bool allZero = true;
+            for (int k = 0; k <= 200; ++k) {
+                double v;
+                t.lookup(lo + (hi - lo) * k / 200, 0, &v);
+                allZero &= v <= 0.0;
+            }
+            if (t.nonPositiveOver(0, lo, hi)) EXPECT_TRUE(allZero) << lo << " " << hi;
+        }
+    }
+    // 2D: zero along the value axis for every u, or not
+    std::vector<double> d2(3 * 2, 0.0);
+    d2[1 * 3 + 2] = 1.0;  // node (value 1.0, u 1)
+    const Table t2 = Table::make2D({Measure::K1, -1, 1}, {Measure::Value, 0, 1}, 3, 2, 1, d2);
+    EXPECT_FALSE(t2.nonPositiveOver(0, -1.0, 1.0));  // axis 0 (k1): some u has opacity
+    EXPECT_TRUE(t2.nonPositiveOver(0, -1.0, -0.5));  // k1 <= 0 is zero for every value
+    EXPECT_FALSE(t2.nonPositiveOver(1, 0.0, 0.2));   // the value cell [0, 1] touches node 1
+}
+
+TEST(TransferFunction, OpacityZeroOverValuesNeedsAValueTable) {
+    TransferFunction tf;
+    EXPECT_FALSE(tf.opacityZeroOverValues(0.0, 1.0));  // no opacity: opaque everywhere
+    Stage levoy;
+    levoy.kind = Stage::Kind::LevoyOpacity;
+    levoy.iso = 0.5;
+    tf.addOpacity(levoy);
+    EXPECT_FALSE(tf.opacityZeroOverValues(5.0, 6.0));  // Levoy depends on |g|: undecided
+    Stage table;
+    table.kind = Stage::Kind::OpacityTable;
+    table.table = Table::make1D({Measure::Value, 0.0, 1.0}, 3, 1, {0.0, 0.5, 0.0});
+    tf.addOpacity(table);
+    EXPECT_FALSE(tf.opacityZeroOverValues(0.2, 0.3));
+    EXPECT_TRUE(tf.opacityZeroOverValues(1.0, 2.0));  // the table is 0 there: product is 0
+}
+
 TEST(Colormap, DivergingIsMagentaNegativeWhiteZeroGreenPositive) {
     const Table t = colormapTable("diverging", Measure::Mean, -1.0, 1.0);
     double neg[3], zero[3], pos[3];
