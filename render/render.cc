@@ -85,6 +85,7 @@ struct Setup {
     int probeRadius = 2;
     double distanceFactor = 0.0;  ///< > 0: sphere tracing, lattice steps per world unit of |f|
     bool skipCells = false;       ///< volume: skipTransparentCells applies (opacity over Value)
+    bool inactiveSigns = false;   ///< surface: skipInactiveCells applies
 };
 
 Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) {
@@ -169,6 +170,17 @@ Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) 
         }
     }
 
+    // Surface mode on a level set: where the mask (the topology dilated by r as a box) is off
+    // at cell i0, the footprint [i0 - r + 1, i0 + r] holds only inactive voxels, all of one
+    // sign in a proper band (voxels of both signs would have the surface, and so active
+    // voxels, between them), so f - iso has the sign of (that voxel - iso). Needs: no active
+    // tiles (the dilation ignores them), a partition-of-unity value kernel (a constant
+    // footprint gives that constant), an isovalue well inside the background.
+    const double bg = std::abs(static_cast<double>(grid.background()));
+    u.inactiveSigns = s.mode == Mode::Surface && s.skipInactiveCells && bounded &&
+                      grid.getGridClass() == openvdb::GRID_LEVEL_SET &&
+                      grid.tree().activeTileCount() == 0 && std::abs(s.iso) < 0.5 * bg;
+
     u.mask = BoolTree::Ptr(new BoolTree(grid.tree(), false, openvdb::TopologyCopy()));
     if (s.mode == Mode::Volume) {
         // A volume-mode sample whose footprint leaves the active voxels is transparent, so only
@@ -197,11 +209,12 @@ Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) 
 /// Per-ray counters, summed per tile in pixel order (deterministic).
 struct Counters {
     std::uint64_t rays = 0, hits = 0, samples = 0, refine = 0, shade = 0, early = 0, outside = 0;
-    std::uint64_t transparent = 0;
+    std::uint64_t transparent = 0, inactive = 0;
     double marched = 0.0, skipped = 0.0;
     void add(const Counters& o) {
         rays += o.rays; hits += o.hits; samples += o.samples; refine += o.refine;
         shade += o.shade; early += o.early; outside += o.outside; transparent += o.transparent;
+        inactive += o.inactive;
         marched += o.marched; skipped += o.skipped;
     }
 };
@@ -263,7 +276,8 @@ template <class ProbeType>
 class Marcher {
 public:
     Marcher(const Setup& u, ProbeType& probe, std::vector<TraceSample>* trace)
-        : mU(u), mProbe(probe), mSpans(u), mTrace(trace) {
+        : mU(u), mProbe(probe), mSpans(u), mTrace(trace), mMaskAcc(*u.mask),
+          mGridAcc(u.grid->getConstAccessor()) {
         mLightWorld = u.s.camera.worldFromCamera().linear() * u.lightCamera;
         mAov.resize(u.aovs.size());
     }
@@ -349,24 +363,51 @@ private:
         return shade(mU.s.shading, base, mv.vec(Measure::Normal), mLightWorld, -ray.dir);
     }
 
+    /// f - iso at t when cell floor(x) has an all-inactive footprint (Setup::inactiveSigns):
+    /// the inactive value there, without a probe. False: probe it.
+    bool inactiveValue(const Ray& ray, double t, double& f) {
+        const Eigen::Vector3d xi = mProbe.indexFromWorld(ray.at(t));
+        const openvdb::Coord ijk(static_cast<int>(std::floor(xi[0])),
+                                 static_cast<int>(std::floor(xi[1])),
+                                 static_cast<int>(std::floor(xi[2])));
+        if (mMaskAcc.isValueOn(ijk)) return false;
+        f = static_cast<double>(mGridAcc.getValue(ijk)) - mU.s.iso;
+        return true;
+    }
+
     /// Surface mode: the first sign change of f - iso on the lattice, refined, shaded once.
     void surface(const Ray& ray, float* px, Counters& c) {
         const double h = mU.stepWorld;
-        bool havePrev = false;
+        bool havePrev = false, prevProbed = true;
         double tPrev = 0.0, fPrev = 0.0;
         for (const Span& sp : mSpanList) {
             const double k0 = std::ceil(sp.t0 / h), k1 = std::floor(sp.t1 / h);
             for (double k = k0; k <= k1;) {
                 const double t = k * h;
                 std::uint32_t flags = 0;
-                const double f = valueAt(ray, t, mTrace ? &flags : nullptr);
+                double f = 0.0;
+                bool probed = true;
+                if (mU.inactiveSigns && inactiveValue(ray, t, f)) {
+                    probed = false;
+                    flags = curvature::kOutsideBand;
+                    ++c.inactive;
+                } else {
+                    f = valueAt(ray, t, mTrace ? &flags : nullptr);
+                }
                 ++c.samples;
                 if (mTrace) traceMarch(ray, t, f, flags, TraceSample::Kind::March);
                 if (havePrev && ((fPrev > 0.0) != (f > 0.0))) {
-                    hit(ray, refine(ray, tPrev, fPrev, t, f, c), px, c);
-                    return;
+                    // The bracket's ends must be probed values: probe the one that was not.
+                    if (!prevProbed) fPrev = valueAt(ray, tPrev);
+                    if (!probed) f = valueAt(ray, t);
+                    if ((fPrev > 0.0) != (f > 0.0)) {
+                        hit(ray, refine(ray, tPrev, fPrev, t, f, c), px, c);
+                        return;
+                    }
+                    probed = true;  // no crossing after all (a band thinner than assumed)
                 }
                 havePrev = true;
+                prevProbed = probed;
                 tPrev = t;
                 fPrev = f;
                 // Sphere tracing on the lattice: |f| is a lower bound on the distance to the
@@ -506,6 +547,8 @@ private:
     SpanFinder mSpans;
     std::vector<Span> mSpanList;
     std::vector<TraceSample>* mTrace;
+    openvdb::tree::ValueAccessor<const BoolTree, false> mMaskAcc;
+    openvdb::FloatGrid::ConstAccessor mGridAcc;
     Eigen::Vector3d mLightWorld;
     std::vector<double> mAov;
 };
@@ -572,6 +615,7 @@ Image render(const openvdb::FloatGrid& grid, const RenderSettings& settings, Ren
         stats->earlyTerminations = total.early;
         stats->outsideBand = total.outside;
         stats->transparentCells = total.transparent;
+        stats->inactiveCells = total.inactive;
         stats->lengthMarchedWorld = total.marched;
         stats->lengthSkippedWorld = total.skipped;
         stats->threads = threads;

@@ -82,6 +82,11 @@ struct RenderSettings {
     /// weight sum, lies where an opacity table over Value is 0; Probe::cellValueBounds). Exact:
     /// the image is the same with it off (tests); only the counters differ.
     bool skipTransparentCells = true;
+    /// @brief Surface mode on a level set (no active tiles, a partition-of-unity value
+    /// kernel): a lattice sample whose whole footprint is inactive reads its sign from one
+    /// voxel (the background value there) instead of a probe; the crossing's bracket is
+    /// probed as usual. Same crossings (tests); false for comparisons.
+    bool skipInactiveCells = true;
 };
 
 /// @brief Counters of one render (sums over all rays; integers are exact).
@@ -95,6 +100,7 @@ struct RenderStats {
     std::uint64_t earlyTerminations = 0;  ///< volume: rays stopped at opacityCutoff
     std::uint64_t outsideBand = 0;    ///< samples whose footprint left the active voxels
     std::uint64_t transparentCells = 0;  ///< volume: samples skipped by skipTransparentCells
+    std::uint64_t inactiveCells = 0;  ///< surface: samples answered by skipInactiveCells
     double lengthMarchedWorld = 0.0;  ///< ray length inside active spans
     double lengthSkippedWorld = 0.0;  ///< ray length inside the bounding box but skipped
     int threads = 1;                  ///< threads used

@@ -236,11 +236,14 @@ int runBench(const BenchRenderOptions& o, const CLI::App& app, const GlobalOptio
                 secs.push_back(st.seconds);
             }
             const double sec = median(secs);
-            std::printf("  curvflow %d thread(s): %.3f s, %llu samples, %llu hits, skipped %.0f%%\n",
-                        threads, sec, (unsigned long long)st.samples, (unsigned long long)st.hits,
+            std::printf("  curvflow %d thread(s): %.3f s, %llu samples (%llu in inactive cells), %llu hits, "
+                        "skipped %.0f%%\n",
+                        threads, sec, (unsigned long long)st.samples,
+                        (unsigned long long)st.inactiveCells, (unsigned long long)st.hits,
                         100 * st.lengthSkippedWorld / (st.lengthSkippedWorld + st.lengthMarchedWorld));
             surf["curvflow_threads_" + std::to_string(threads)] = {
                 {"seconds", sec}, {"samples", st.samples}, {"hits", st.hits},
+                {"inactive_cell_samples", st.inactiveCells},
                 {"length_skipped_world", st.lengthSkippedWorld},
                 {"length_marched_world", st.lengthMarchedWorld}};
             if (threads == 2) {

@@ -125,6 +125,37 @@ TEST(DistanceStepping, SameSurfaceFewerSamples) {
                 (unsigned long long)plain.samples);
 }
 
+// Surface mode on a level set: samples whose footprint is all inactive read their sign from
+// one voxel; the crossings, so every pixel, are those of probing every sample (with sphere
+// tracing on and off), and a good share of the samples needs no probe.
+TEST(InactiveCells, ReadingTheirSignChangesNoPixel) {
+    auto grid = torus();
+    grid->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (bool stepping : {true, false}) {
+        SCOPED_TRACE(stepping ? "sphere tracing" : "every lattice point");
+        RenderSettings s = settings(Mode::Surface);
+        s.distanceStepping = stepping;
+        RenderStats on, off;
+        const Image fast = render(*grid, s, &on);
+        s.skipInactiveCells = false;
+        const Image full = render(*grid, s, &off);
+        EXPECT_TRUE(identical(fast, full));
+        EXPECT_EQ(on.samples, off.samples);
+        EXPECT_EQ(on.hits, off.hits);
+        EXPECT_GT(on.hits, 100u);
+        EXPECT_EQ(off.inactiveCells, 0u);
+        EXPECT_GT(on.inactiveCells, on.samples / 10);
+        std::printf("%s: %llu of %llu samples in inactive cells\n",
+                    stepping ? "sphere tracing" : "every lattice point",
+                    (unsigned long long)on.inactiveCells, (unsigned long long)on.samples);
+    }
+    // Not a level set: every sample is probed.
+    grid->setGridClass(openvdb::GRID_FOG_VOLUME);
+    RenderStats st;
+    render(*grid, settings(Mode::Surface), &st);
+    EXPECT_EQ(st.inactiveCells, 0u);
+}
+
 // Volume mode on a dense Marschner-Lobb volume with a thin opacity shell over the value (as
 // the teem-miter benchmark): skipping provably transparent cells changes no pixel, for a
 // non-negative kernel and for one with negative lobes, and skips most samples.
