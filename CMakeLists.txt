@@ -82,6 +82,25 @@ target_compile_definitions(curvflow_experiments PRIVATE CURVFLOW_SOURCE_DIR="${C
 add_executable(curvflow experiments/main.cc)
 target_link_libraries(curvflow PRIVATE curvflow_experiments)
 
+# ---- ITK 5.2 (benchmark only): `curvflow-itk-smooth` races ITK's fourth-order level-set
+# filters in `curvflow bench smooth`. Built only when ITK is found (`scripts/install-deps
+# --anchors`); no curvflow library ever links or includes ITK.
+option(CURVFLOW_ITK "Build the ITK benchmark executable curvflow-itk-smooth when ITK 5.2 is found" ON)
+if(CURVFLOW_ITK)
+  enable_language(C)  # ITK's config looks for HDF5, whose find module needs C
+  find_package(ITK 5.2 QUIET CONFIG COMPONENTS ITKCommon ITKLevelSets ITKIOImageBase ITKIONRRD)
+  if(ITK_FOUND)
+    add_executable(curvflow-itk-smooth bench/itk/itk_smooth.cc)
+    target_link_libraries(curvflow-itk-smooth PRIVATE ${ITK_LIBRARIES})
+    target_include_directories(curvflow-itk-smooth PRIVATE ${ITK_INCLUDE_DIRS})
+    # ITK's headers trip the project's -Wpedantic/-Wextra; they are not ours to fix.
+    target_compile_options(curvflow-itk-smooth PRIVATE -w)
+    message(STATUS "ITK ${ITK_VERSION} found: building curvflow-itk-smooth")
+  else()
+    message(STATUS "ITK 5.2 not found: curvflow-itk-smooth not built (bench smooth says so)")
+  endif()
+endif()
+
 # ---- tests ----
 enable_testing()
 add_subdirectory(tests)
