@@ -1,21 +1,36 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file experiments/cli/bench_smooth.cc
 /// @brief `curvflow bench smooth`: ms per iteration, band-voxel updates per second and error
-/// against the true shape after equal simulated time, for our evolvers and, in the same run,
-/// OpenVDB 10's LevelSetFilter::meanCurvature (DESIGN.md anchors). ITK 5.2's fourth-order
-/// filters are quoted from DESIGN.md (they are raced only when ITK is installed; it is not a
-/// dependency of this build).
+/// against the true shape, for our evolvers and, in the same run, OpenVDB 10's
+/// LevelSetFilter::meanCurvature and ITK 5.2's fourth-order level-set filters (DESIGN.md
+/// anchors).
+///
+/// ITK is raced through `curvflow-itk-smooth` (bench/itk/, built only when ITK 5.2 is found),
+/// looked for next to this program or given by `--itk PATH`. Each scene is written as a dense
+/// NRRD of the signed distance in voxels (unit spacing, the index box of the grid's active
+/// voxels plus kItkPadVoxels), the ITK filter runs on it in a child process that times
+/// Update() alone, its state after chosen iterations is read back onto the scene's transform
+/// and measured with the same shapeError() our rows use. Without the executable the output
+/// and the manifest say so, and there are no ITK rows.
 #include <openvdb/tools/LevelSetFilter.h>
 
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <iostream>
+#include <limits>
+#include <map>
+#include <set>
 #include <sstream>
 
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "curvature/util/timer.h"
+#include "curvature/volume_io.h"
 #include "experiments/cli/commands.h"
+#include "experiments/common/options.h"
 #include "levelset/evolver.h"
 #include "levelset/scenes.h"
 
@@ -23,12 +38,23 @@ namespace curvflow::experiments {
 
 namespace {
 
+namespace fs = std::filesystem;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+/// Voxels of padding around the active box in the NRRD handed to ITK: its sparse field keeps
+/// 7 layers each side of the front (NumberOfLayers = ceil(CurvatureBandWidth 3.5 + 3)).
+constexpr int kItkPadVoxels = 10;
+
 struct BenchOptions {
     int voxels = 64;
     double noise = 0.5;
     int iterations = 20;
     int sphereVoxels = 80;  ///< DESIGN.md anchor: SDF sphere of radius 40 voxels
     std::string out = "out/bench-smooth";
+    std::string itk;            ///< curvflow-itk-smooth; empty: next to this program
+    bool noItk = false;
+    int itkIterations = 0;      ///< 0: 5 x iterations
+    double itkConductance = -1; ///< < 0: matched to ours (sqrt(2) mu, see conductance note)
 };
 
 struct Row {
@@ -38,10 +64,17 @@ struct Row {
     double renormFraction = 0;
     std::size_t bandVoxels = 0;
     std::string status;
+    std::string pairedWith;          ///< ITK rows: our method they are compared with
+    double itkOverOursMs = kNaN;     ///< ITK rows: ITK ms/iteration over ours (paired)
+};
+
+/// Error (voxels) and cumulative stepping time (ms) after each iteration; index 0 = input.
+struct Curve {
+    std::vector<double> err, ms;
 };
 
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
-            double dtFactor, int renorm, bool threaded) {
+            double dtFactor, int renorm, bool threaded, Curve* curve = nullptr) {
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
@@ -49,16 +82,23 @@ Row runOurs(const std::string& sceneSpec, const std::string& method, int iterati
     auto e = levelset::makeEvolver(method, levelset::makeScene(sceneSpec), p);
     levelset::StopRules rules;
     rules.maxIterations = iterations;
-    double renormSeconds = 0.0;
-    std::size_t updates = 0;
-    const levelset::RunResult r =
-        levelset::run(*e, rules, [&](const openvdb::FloatGrid&, const levelset::StepStats& s) {
-            renormSeconds += s.renormSeconds;
-            if (s.iteration > 0) updates += s.bandVoxels;
-            return true;
-        });
     levelset::SceneSpec truth = levelset::parseSceneSpec(sceneSpec);
     truth.noiseVoxels = 0.0;
+    double renormSeconds = 0.0, stepSeconds = 0.0;
+    std::size_t updates = 0;
+    const levelset::RunResult r =
+        levelset::run(*e, rules, [&](const openvdb::FloatGrid& g, const levelset::StepStats& s) {
+            renormSeconds += s.renormSeconds;
+            if (s.iteration > 0) {
+                updates += s.bandVoxels;
+                stepSeconds += s.seconds;
+            }
+            if (curve) {  // hook time is not counted in r.seconds
+                curve->err.push_back(levelset::shapeError(g, truth).rmsVoxels);
+                curve->ms.push_back(1e3 * stepSeconds);
+            }
+            return true;
+        });
     Row row;
     row.scene = sceneSpec;
     row.method = method;
@@ -101,26 +141,292 @@ Row runOpenVdb(const std::string& sceneSpec, int iterations) {
     return row;
 }
 
+// ---- ITK ----
+
+/// The index box ITK sees: the active voxels' box plus kItkPadVoxels.
+openvdb::CoordBBox itkBox(const openvdb::FloatGrid& grid) {
+    openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    box.expand(kItkPadVoxels);
+    return box;
+}
+
+/// Dense NRRD of phi / dx over `box` (no spatial fields: unit spacing, origin 0), the signed
+/// distance in voxels that curvflow-itk-smooth reads. Outside the band: +-background / dx.
+void writeVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& grid,
+                    const openvdb::CoordBBox& box) {
+    const double dx = grid.voxelSize()[0];
+    const openvdb::Coord n = box.dim();
+    std::vector<double> v;
+    v.reserve(std::size_t(n.x()) * n.y() * n.z());
+    auto acc = grid.getConstAccessor();
+    for (int k = 0; k < n.z(); ++k)
+        for (int j = 0; j < n.y(); ++j)
+            for (int i = 0; i < n.x(); ++i)
+                v.push_back(acc.getValue(box.min() + openvdb::Coord(i, j, k)) / dx);
+    curvature::NrrdWriteOptions w;
+    w.comments.push_back("curvflow bench smooth: signed distance in voxels, negative inside");
+    curvature::writeNrrdArray(path, v,
+                              {std::size_t(n.x()), std::size_t(n.y()), std::size_t(n.z())}, w);
+}
+
+/// Read ITK's output (voxels, sample (i,j,k) = voxel box.min + (i,j,k)) back as a level set
+/// on `like`'s transform, world units. Voxels within 4 voxels of the front are set (what
+/// zeroCrossingPoints reads: |phi| < dx and their 6 neighbours).
+openvdb::FloatGrid::Ptr readVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& like,
+                                      const openvdb::CoordBBox& box) {
+    const curvature::NrrdArray a = curvature::readNrrdArray(path);
+    const openvdb::Coord n = box.dim();
+    CF_CHECK(IoError,
+             a.header.sizes.size() == 3 && a.header.sizes[0] == std::size_t(n.x()) &&
+                 a.header.sizes[1] == std::size_t(n.y()) && a.header.sizes[2] == std::size_t(n.z()),
+             path.string(), ": ITK's output does not have the input's sizes");
+    const double dx = like.voxelSize()[0];
+    auto g = openvdb::FloatGrid::create(float(4.0 * dx));
+    g->setTransform(like.transform().copy());
+    g->setGridClass(openvdb::GRID_LEVEL_SET);
+    auto acc = g->getAccessor();
+    std::size_t idx = 0;
+    for (int k = 0; k < n.z(); ++k)
+        for (int j = 0; j < n.y(); ++j)
+            for (int i = 0; i < n.x(); ++i, ++idx) {
+                const double v = a.data[idx];
+                CF_CHECK(IoError, std::isfinite(v), path.string(), ": NaN/Inf in ITK's output");
+                if (std::abs(v) < 4.0) {
+                    acc.setValue(box.min() + openvdb::Coord(i, j, k), float(v * dx));
+                }
+            }
+    return g;
+}
+
+/// One ITK filter run on one scene, measured after iterations 1..n and a few more up to m.
+struct ItkRun {
+    bool ok = false;
+    std::string reason;            ///< why not ok
+    nlohmann::json info;           ///< curvflow-itk-smooth's JSON line
+    std::string command;
+    std::map<int, double> errAt;   ///< iteration -> RMS error (voxels); 0 = the input
+    double dx = 0;
+
+    double cumulativeMs(int k) const { return k > 0 ? info["cumulative_ms"][k - 1].get<double>() : 0.0; }
+    double timeWorld(int k) const {  // sum of ITK's dt (voxel^2) -> world units^2
+        double t = 0;
+        for (int i = 0; i < k; ++i) t += info["dt"][i].get<double>();
+        return t * dx * dx;
+    }
+    double activeSum(int k) const {
+        double s = 0;
+        for (int i = 0; i < k; ++i) s += info["active"][i].get<double>();
+        return s;
+    }
+};
+
+ItkRun runItk(const fs::path& exe, const std::string& sceneSpec, const std::string& filter, int n,
+              int m, double conductance, int threads, const fs::path& dir) {
+    ItkRun run;
+    auto grid = levelset::makeScene(sceneSpec);
+    run.dx = grid->voxelSize()[0];
+    const levelset::SceneSpec spec = levelset::parseSceneSpec(sceneSpec);
+    levelset::SceneSpec truth = spec;
+    truth.noiseVoxels = 0.0;
+    const openvdb::CoordBBox box = itkBox(*grid);
+    std::ostringstream tagStream;
+    tagStream << spec.name << spec.voxels << (spec.noiseVoxels > 0 ? "-noisy" : "");
+    const std::string tag = tagStream.str();
+    const fs::path input = dir / (tag + ".nrrd");
+    if (!fs::exists(input)) writeVoxelNrrd(input, *grid, box);
+    run.errAt[0] = levelset::shapeError(*grid, truth).rmsVoxels;
+
+    std::set<int> snaps;
+    for (int k = 1; k <= n; ++k) snaps.insert(k);
+    for (double f : {1.5, 2.0, 3.0, 4.0, 5.0, 7.5, 10.0}) {
+        const int k = int(std::lround(f * n));
+        if (k <= m) snaps.insert(k);
+    }
+    snaps.insert(m);
+    std::ostringstream list;
+    for (int k : snaps) list << (list.tellp() > 0 ? "," : "") << k;
+    const fs::path prefix = dir / (tag + "-" + filter + "-");
+    const fs::path output = dir / (tag + "-" + filter + "-out.nrrd");
+    const fs::path json = dir / (tag + "-" + filter + ".json");
+    const fs::path log = dir / (tag + "-" + filter + ".log");
+    std::ostringstream cmd;
+    cmd << shellQuote(exe.string()) << " --input " << shellQuote(input.string()) << " --output "
+        << shellQuote(output.string()) << " --filter " << filter << " --iterations " << m
+        << " --threads " << threads;
+    if (filter == "aniso") cmd << " --conductance " << std::setprecision(9) << conductance;
+    cmd << " --snapshots " << list.str() << " --snapshot-prefix " << shellQuote(prefix.string());
+    run.command = cmd.str();
+    const int rc = std::system((run.command + " > " + shellQuote(json.string()) + " 2> " +
+                                shellQuote(log.string()))
+                                   .c_str());
+    auto cleanup = [&] {
+        std::error_code ec;
+        for (int k : snaps) {
+            std::ostringstream name;
+            name << prefix.string() << std::setw(4) << std::setfill('0') << k << ".nrrd";
+            fs::remove(name.str(), ec);
+        }
+        fs::remove(output, ec);
+    };
+    if (rc != 0) {
+        std::string why = fs::exists(log) ? readFile(log) : std::string();
+        if (auto p = why.find('\n'); p != std::string::npos) why.resize(p);
+        run.reason = "curvflow-itk-smooth failed (exit status " + std::to_string(rc) + ")" +
+                     (why.empty() ? "" : ": " + why);
+        cleanup();
+        return run;
+    }
+    try {
+        run.info = nlohmann::json::parse(readFile(json));
+        for (int k : snaps) {
+            std::ostringstream name;
+            name << prefix.string() << std::setw(4) << std::setfill('0') << k << ".nrrd";
+            run.errAt[k] = levelset::shapeError(*readVoxelNrrd(name.str(), *grid, box), truth).rmsVoxels;
+        }
+        run.ok = true;
+    } catch (const std::exception& e) {
+        run.reason = std::string("reading curvflow-itk-smooth's results: ") + e.what();
+    }
+    cleanup();
+    return run;
+}
+
+Row itkRow(const ItkRun& r, const std::string& sceneSpec, const std::string& filter, int k,
+           const Row& ours) {
+    Row row;
+    row.scene = sceneSpec;
+    row.method = "itk-" + filter;
+    row.iterations = k;
+    row.time = r.timeWorld(k);
+    const double ms = r.cumulativeMs(k);
+    row.msPerIteration = ms / k;
+    row.updatesPerSecond = ms > 0 ? r.activeSum(k) / (ms / 1e3) : 0.0;
+    row.rmsErrorVoxels = r.errAt.at(k);
+    row.renormFraction = kNaN;
+    row.bandVoxels = r.info["layer_voxels"].get<std::size_t>();
+    row.status = "ok";
+    row.pairedWith = ours.method;
+    row.itkOverOursMs = row.msPerIteration / ours.msPerIteration;
+    return row;
+}
+
+/// The equal-error comparison of one ITK run with our run of the same scene and kind.
+struct EqualError {
+    std::string scene, itkMethod, ourMethod;
+    int iterations = 0;                   ///< ours, and ITK's equal-iteration point
+    double ourErr = 0, itkErr = 0, ourMs = 0, itkMs = 0;
+    int itkItersToOurErr = -1;            ///< -1: not reached within its run
+    double itkMsToOurErr = kNaN;
+    int ourItersToItkErr = -1;            ///< -1: not reached within our n iterations
+    double ourMsToItkErr = kNaN;
+    int itkRunIterations = 0;
+};
+
+EqualError equalError(const std::string& scene, const std::string& filter, const Row& ours,
+                      const Curve& curve, const ItkRun& r) {
+    EqualError e;
+    e.scene = scene;
+    e.itkMethod = "itk-" + filter;
+    e.ourMethod = ours.method;
+    e.iterations = ours.iterations;
+    e.ourErr = ours.rmsErrorVoxels;
+    e.ourMs = curve.ms.back();
+    e.itkErr = r.errAt.at(e.iterations);
+    e.itkMs = r.cumulativeMs(e.iterations);
+    e.itkRunIterations = r.errAt.rbegin()->first;
+    for (const auto& [k, err] : r.errAt) {
+        if (k > 0 && err <= e.ourErr) {
+            e.itkItersToOurErr = k;
+            e.itkMsToOurErr = r.cumulativeMs(k);
+            break;
+        }
+    }
+    for (std::size_t j = 1; j < curve.err.size(); ++j) {
+        if (curve.err[j] <= e.itkErr) {
+            e.ourItersToItkErr = int(j);
+            e.ourMsToItkErr = curve.ms[j];
+            break;
+        }
+    }
+    return e;
+}
+
+std::string num(double v) {
+    if (!std::isfinite(v)) return "";
+    std::ostringstream o;
+    o << std::setprecision(6) << v;
+    return o.str();
+}
+
 std::string csvText(const std::vector<Row>& rows) {
     std::ostringstream o;
     o << std::setprecision(6)
       << "scene,method,iterations,time,ms_per_iteration,band_voxel_updates_per_second,"
-         "rms_error_voxels,renorm_fraction,band_voxels,status\n";
+         "rms_error_voxels,renorm_fraction,band_voxels,status,paired_with,itk_over_ours_ms\n";
     for (const Row& r : rows) {
         o << '"' << r.scene << "\"," << r.method << ',' << r.iterations << ',' << r.time << ','
           << r.msPerIteration << ',' << r.updatesPerSecond << ',' << r.rmsErrorVoxels << ','
-          << r.renormFraction << ',' << r.bandVoxels << ',' << r.status << '\n';
+          << num(r.renormFraction) << ',' << r.bandVoxels << ',' << r.status << ','
+          << r.pairedWith << ',' << num(r.itkOverOursMs) << '\n';
     }
     return o.str();
 }
 
+std::string equalErrorCsv(const std::vector<EqualError>& rows) {
+    std::ostringstream o;
+    o << "scene,itk_method,our_method,iterations,our_rms_error_voxels,itk_rms_error_voxels,"
+         "our_ms,itk_ms,itk_over_ours_ms,itk_iterations_to_our_error,itk_ms_to_our_error,"
+         "itk_over_ours_ms_at_our_error,our_iterations_to_itk_error,our_ms_to_itk_error,"
+         "itk_run_iterations\n";
+    for (const EqualError& e : rows) {
+        o << '"' << e.scene << "\"," << e.itkMethod << ',' << e.ourMethod << ',' << e.iterations
+          << ',' << num(e.ourErr) << ',' << num(e.itkErr) << ',' << num(e.ourMs) << ','
+          << num(e.itkMs) << ',' << num(e.itkMs / e.ourMs) << ','
+          << (e.itkItersToOurErr > 0 ? std::to_string(e.itkItersToOurErr) : "") << ','
+          << num(e.itkMsToOurErr) << ',' << num(e.itkMsToOurErr / e.ourMs) << ','
+          << (e.ourItersToItkErr > 0 ? std::to_string(e.ourItersToItkErr) : "") << ','
+          << num(e.ourMsToItkErr) << ',' << e.itkRunIterations << '\n';
+    }
+    return o.str();
+}
+
+/// curvflow-itk-smooth next to this program (/proc/self/exe), or empty when absent.
+fs::path findItk(const std::string& given) {
+    if (!given.empty()) {
+        CF_CHECK(ConfigError, fs::exists(given), "--itk: '", given, "' does not exist");
+        return given;
+    }
+    std::error_code ec;
+    const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+    if (ec) return {};
+    const fs::path p = self.parent_path() / "curvflow-itk-smooth";
+    return fs::exists(p) ? p : fs::path();
+}
+
 int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& global) {
     CF_CHECK(ConfigError, o.iterations >= 2, "--iterations must be >= 2");
+    const int itkIterations = o.itkIterations > 0 ? o.itkIterations : 5 * o.iterations;
+    CF_CHECK(ConfigError, itkIterations >= o.iterations,
+             "--itk-iterations must be >= --iterations (", o.iterations, "), got ", itkIterations);
     Manifest manifest("bench smooth", global);
     manifest.recordOptions(app);
     const bool threaded = global.effectiveThreads() > 1;
     const int kRenorm = levelset::EvolverParams{}.renormIterations;  // our default
+    const double mu = levelset::EvolverParams{}.conductance;
+    // ITK's flux stop is exp(-|dN/dx_i|^2 / K^2) per face with K = NormalProcessConductance +
+    // 0.001; ours exp(-|grad N|^2 dx^2 / (2 mu^2)): K = sqrt(2) mu matches across a crease
+    // normal to one axis.
+    const double itkConductance =
+        o.itkConductance >= 0 ? o.itkConductance : std::sqrt(2.0) * mu - 0.001;
+    const fs::path itkExe = o.noItk ? fs::path() : findItk(o.itk);
+    const bool haveItk = !itkExe.empty();
+    const fs::path itkDir = fs::path(o.out) / "itk";
+    makeOutputDir(o.out);
+    if (haveItk) makeOutputDir(itkDir);
+
     std::vector<Row> rows;
+    std::vector<EqualError> equal;
+    nlohmann::json itkRuns = nlohmann::json::array();
     auto show = [&](const Row& r) {
         rows.push_back(r);
         if (!global.quiet) {
@@ -128,9 +434,46 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                       << std::right << std::fixed << std::setprecision(1) << std::setw(9)
                       << r.msPerIteration << " ms/it " << std::setprecision(2) << std::setw(6)
                       << r.updatesPerSecond / 1e6 << " M upd/s  err " << std::setprecision(3)
-                      << r.rmsErrorVoxels << " vox  band " << r.bandVoxels << "  renorm "
-                      << std::setprecision(0) << 100 * r.renormFraction << "%  " << r.status
-                      << "\n";
+                      << r.rmsErrorVoxels << " vox  band " << r.bandVoxels;
+            if (std::isfinite(r.renormFraction)) {
+                std::cout << "  renorm " << std::setprecision(0) << 100 * r.renormFraction << "%";
+            }
+            if (!r.pairedWith.empty()) {
+                std::cout << "  it " << r.iterations << "  " << std::setprecision(2)
+                          << r.itkOverOursMs << "x " << r.pairedWith << "'s ms/it";
+            }
+            std::cout << "  " << r.status << "\n";
+        }
+    };
+    // ITK iso and aniso on `spec`, compared with our rows `iso` / `aniso` (with curves).
+    auto raceItk = [&](const std::string& spec, const Row& iso, const Curve& isoCurve,
+                       const Row& aniso, const Curve& anisoCurve) {
+        if (!haveItk) return;
+        for (const char* filter : {"iso", "aniso"}) {
+            const Row& ours = std::string(filter) == "iso" ? iso : aniso;
+            const Curve& curve = std::string(filter) == "iso" ? isoCurve : anisoCurve;
+            const ItkRun r = runItk(itkExe, spec, filter, o.iterations, itkIterations,
+                                    itkConductance, global.effectiveThreads(), itkDir);
+            nlohmann::json j{{"scene", spec}, {"filter", filter}, {"command", r.command},
+                             {"ok", r.ok}};
+            if (!r.ok) {
+                j["reason"] = r.reason;
+                itkRuns.push_back(j);
+                std::cout << spec << "  itk-" << filter << ": " << r.reason << "\n";
+                continue;
+            }
+            for (const char* key : {"update_ms", "init_ms", "normals_ms", "normal_process_calls",
+                                    "simulated_time_voxels2", "active_layer_voxels",
+                                    "layer_voxels", "normal_process_conductance", "threads"}) {
+                j[key] = r.info[key];
+            }
+            nlohmann::json errs = nlohmann::json::object();
+            for (const auto& [k, err] : r.errAt) errs[std::to_string(k)] = err;
+            j["rms_error_voxels_at_iteration"] = errs;
+            itkRuns.push_back(j);
+            show(itkRow(r, spec, filter, o.iterations, ours));
+            if (itkIterations > o.iterations) show(itkRow(r, spec, filter, itkIterations, ours));
+            equal.push_back(equalError(spec, filter, ours, curve, r));
         }
     };
 
@@ -144,18 +487,30 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     show(ours3);
     const Row ours2 = runOurs(sphere, "mcf", o.iterations, 1.0, kRenorm, threaded);
     show(ours2);
-    Row oursIso = runOurs(sphere, "iso", o.iterations, 0.9, kRenorm, threaded);
+    Curve anchorIsoCurve, anchorAnisoCurve;
+    const Row oursIso = runOurs(sphere, "iso", o.iterations, 0.9, kRenorm, threaded, &anchorIsoCurve);
     show(oursIso);
+    if (haveItk) {  // the anchor sphere's aniso row exists only to pair with ITK's
+        const Row oursAniso =
+            runOurs(sphere, "aniso", o.iterations, 0.9, kRenorm, threaded, &anchorAnisoCurve);
+        show(oursAniso);
+        raceItk(sphere, oursIso, anchorIsoCurve, oursAniso, anchorAnisoCurve);
+    }
 
     // 2. Noisy sphere, torus, csg at equal simulated time (all three share dt = 0.9 dx^2/6).
     for (const char* name : {"sphere", "torus", "csg"}) {
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
-        for (const char* method : {"mcf", "iso", "aniso"}) {
-            show(runOurs(spec.str(), method, o.iterations, 0.9, kRenorm, threaded));
-        }
+        Curve isoCurve, anisoCurve;
+        show(runOurs(spec.str(), "mcf", o.iterations, 0.9, kRenorm, threaded));
+        const Row iso = runOurs(spec.str(), "iso", o.iterations, 0.9, kRenorm, threaded, &isoCurve);
+        show(iso);
+        const Row aniso =
+            runOurs(spec.str(), "aniso", o.iterations, 0.9, kRenorm, threaded, &anisoCurve);
+        show(aniso);
         Row v = runOpenVdb(spec.str(), int(std::lround(o.iterations * 0.9)));
         show(v);
+        raceItk(spec.str(), iso, isoCurve, aniso, anisoCurve);
     }
 
     // 3. Cost follows area: doubling the resolution (iso, noisy sphere).
@@ -180,20 +535,64 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                   << sphere << ": " << ratio3 << "x its time per iteration (3 renormalisations, "
                   << "as OpenVDB), " << ratio2 << "x (" << kRenorm << ", our default); goal <= 1.5x\n"
                   << "iso, doubling the resolution: " << scaling
-                  << "x the time per iteration (goal <= 4.5x; surface ~4x, volume 8x)\n"
-                  << "ITK 5.2 fourth-order filters (DESIGN.md, not raced here): 68 / 64 ms per "
-                  << "iteration on the radius-40 sphere; iso here: " << oursIso.msPerIteration
-                  << " ms -> " << 68.0 / oursIso.msPerIteration << "x faster (goal >= 20x)\n";
+                  << "x the time per iteration (goal <= 4.5x; surface ~4x, volume 8x)\n";
+        if (!haveItk) {
+            std::cout << "ITK: not raced (" << (o.noItk ? "--no-itk" : "curvflow-itk-smooth not "
+                      "found next to curvflow; build with ITK 5.2 or give --itk PATH")
+                      << "); DESIGN.md quotes 68 / 64 ms per iteration on the radius-40 sphere, "
+                      << "iso here: " << oursIso.msPerIteration << " ms\n";
+        }
+        for (const EqualError& e : equal) {
+            std::cout << e.itkMethod << " vs " << e.ourMethod << " on " << e.scene << ": after "
+                      << e.iterations << " iterations err " << std::setprecision(3) << e.itkErr
+                      << " vs " << e.ourErr << " vox, " << std::setprecision(2)
+                      << e.itkMs / e.ourMs << "x our time (goal >= 20x)";
+            if (e.itkItersToOurErr > 0) {
+                std::cout << "; ITK reaches our error at iteration " << e.itkItersToOurErr
+                          << " in " << e.itkMsToOurErr / e.ourMs << "x our time";
+            } else {
+                std::cout << "; ITK does not reach our error in " << e.itkRunIterations
+                          << " iterations";
+            }
+            if (e.ourItersToItkErr > 0) {
+                std::cout << "; we reach ITK's at iteration " << e.ourItersToItkErr;
+            }
+            std::cout << "\n";
+        }
     }
-    makeOutputDir(o.out);
-    writeFileAtomically(std::filesystem::path(o.out) / "results.csv", csvText(rows));
+    writeFileAtomically(fs::path(o.out) / "results.csv", csvText(rows));
+    manifest.addOutput(fs::path(o.out) / "results.csv");
     auto& res = manifest.results();
     res["mcf_vs_openvdb_ratio_renorm3"] = ratio3;
     res["mcf_vs_openvdb_ratio_default_renorm"] = ratio2;
     res["iso_resolution_doubling_cost"] = scaling;
     res["iso_ms_per_iteration_radius40"] = oursIso.msPerIteration;
-    res["itk_anchor_ms_per_iteration"] = 68.0;
-    manifest.addOutput(std::filesystem::path(o.out) / "results.csv");
+    res["itk_available"] = haveItk;
+    if (!haveItk) {
+        res["itk_reason"] = o.noItk ? "--no-itk" : "curvflow-itk-smooth not found (ITK 5.2 absent at build time?)";
+        res["itk_anchor_ms_per_iteration_quoted_from_design"] = 68.0;
+    } else {
+        res["itk_executable"] = itkExe.string();
+        res["itk_iterations"] = itkIterations;
+        res["itk_aniso_conductance"] = itkConductance;
+        res["itk_runs"] = itkRuns;
+        nlohmann::json eq = nlohmann::json::array();
+        for (const EqualError& e : equal) {
+            eq.push_back({{"scene", e.scene}, {"itk_method", e.itkMethod},
+                          {"our_method", e.ourMethod}, {"iterations", e.iterations},
+                          {"our_rms_error_voxels", e.ourErr}, {"itk_rms_error_voxels", e.itkErr},
+                          {"our_ms", e.ourMs}, {"itk_ms", e.itkMs},
+                          {"itk_over_ours_ms", e.itkMs / e.ourMs},
+                          {"itk_iterations_to_our_error", e.itkItersToOurErr},
+                          {"itk_over_ours_ms_at_our_error",
+                           e.itkItersToOurErr > 0 ? nlohmann::json(e.itkMsToOurErr / e.ourMs)
+                                                  : nlohmann::json()},
+                          {"our_iterations_to_itk_error", e.ourItersToItkErr}});
+        }
+        res["itk_equal_error"] = eq;
+        writeFileAtomically(fs::path(o.out) / "itk.csv", equalErrorCsv(equal));
+        manifest.addOutput(fs::path(o.out) / "itk.csv");
+    }
     manifest.setStatus("ok");
     manifest.write(o.out);
     return kExitOk;
@@ -204,13 +603,20 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
 Command addBenchSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
     auto o = std::make_shared<BenchOptions>();
     CLI::App* app = parent.add_subcommand(
-        "smooth", "evolvers vs OpenVDB LevelSetFilter::meanCurvature (and the ITK anchors)");
+        "smooth", "evolvers vs OpenVDB LevelSetFilter::meanCurvature and ITK's fourth-order filters");
     app->option_defaults()->always_capture_default();
     app->add_option("--voxels", o->voxels, "voxels across the noisy scenes");
     app->add_option("--noise", o->noise, "noise amplitude of the scenes (voxels)");
     app->add_option("--iterations", o->iterations, "iterations per timed run");
     app->add_option("--sphere-voxels", o->sphereVoxels, "voxels across the anchor sphere (80: radius 40)");
-    app->add_option("--out", o->out, "output folder (results.csv, manifest.json)");
+    app->add_option("--out", o->out, "output folder (results.csv, itk.csv, itk/, manifest.json)");
+    app->add_option("--itk", o->itk,
+                    "curvflow-itk-smooth to race (default: the one next to curvflow, if built)");
+    app->add_flag("--no-itk", o->noItk, "do not race ITK even when curvflow-itk-smooth exists");
+    app->add_option("--itk-iterations", o->itkIterations,
+                    "iterations of each ITK run, measured on the way (0: 5 x --iterations)");
+    app->add_option("--itk-conductance", o->itkConductance,
+                    "ITK aniso NormalProcessConductance (< 0: sqrt(2) x our mu - 0.001, matched)");
     return {app, [o, app, &global]() { return runBench(*o, *app, global); }};
 }
 
