@@ -110,7 +110,29 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     mJ = A.inverse();
     mIndexOffset = -(mJ * t);
     for (double& c : mCube) c = 0.0;
-    mValueL1 = valueBoundFactor(mTable[0]);
+}
+
+template <int S>
+const typename ProbeT<S>::LeafSlot& ProbeT<S>::leafSlot(const openvdb::Coord& ijk) {
+    using LeafT = openvdb::FloatTree::LeafNodeType;
+    const openvdb::Coord origin = ijk & ~(LeafT::DIM - 1);
+    // a footprint's (at most 2 x 2 x 2) leaves differ in the parity of their leaf indices
+    const int k = ((origin[0] >> LeafT::LOG2DIM) & 1) | (((origin[1] >> LeafT::LOG2DIM) & 1) << 1) |
+                  (((origin[2] >> LeafT::LOG2DIM) & 1) << 2);
+    LeafSlot& slot = mLeafSlots[k];
+    if (slot.valid && slot.origin == origin) return slot;
+    slot.valid = true;
+    slot.origin = origin;
+    if (const LeafT* leaf = mAccessor.probeConstLeaf(origin)) {
+        slot.data = leaf->buffer().data();
+        slot.mask = &leaf->getValueMask();
+        slot.dense = slot.mask->isOn();
+    } else {
+        slot.data = nullptr;
+        slot.mask = nullptr;
+        slot.on = mAccessor.probeValue(origin, slot.value);
+    }
+    return slot;
 }
 
 template <int S>
@@ -143,11 +165,11 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
                 const openvdb::Coord c0(start[0][sx], start[1][sy], start[2][sz]);
                 const int x0 = c0[0] - lo[0], y0 = c0[1] - lo[1], z0 = c0[2] - lo[2];
                 const int nx = len[0][sx], ny = len[1][sy], nz = len[2][sz];
-                const LeafT* leaf = mAccessor.probeConstLeaf(c0);
-                if (leaf) {
-                    const float* data = leaf->buffer().data();
-                    const auto& mask = leaf->getValueMask();
-                    const bool dense = mask.isOn();
+                const LeafSlot& slot = leafSlot(c0);
+                if (slot.data) {
+                    const float* data = slot.data;
+                    const auto& mask = *slot.mask;
+                    const bool dense = slot.dense;
                     for (int x = 0; x < nx; ++x) {
                         for (int y = 0; y < ny; ++y) {
                             const openvdb::Index base = LeafT::coordToOffset(
@@ -166,9 +188,8 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
                     }
                 } else {
                     // a tile or the background: one value for the whole run
-                    float value = 0.0f;
-                    const bool on = mAccessor.probeValue(c0, value);
-                    allActive &= on;
+                    const float value = slot.value;
+                    allActive &= slot.on;
                     for (int x = 0; x < nx; ++x) {
                         for (int y = 0; y < ny; ++y) {
                             double* dst = mCube + ((x0 + x) * S + (y0 + y)) * S + z0;
@@ -188,7 +209,7 @@ template <int S>
 bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
                                 std::uint32_t& flags) {
     constexpr double kFar = 1e9;
-    if (mValueL1 <= 0.0 ||
+    if (valueAbsWeightSum() <= 0.0 ||
         !(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
         return false;
     }

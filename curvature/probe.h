@@ -41,7 +41,8 @@ struct Sample {
 };
 
 /// @brief Probe of fixed support S (template so every loop has a fixed length).
-/// @note Not thread-safe: one per thread (it owns a ValueAccessor and an S^3 cache).
+/// @note Not thread-safe: one per thread (it owns a ValueAccessor, an S^3 cache and the
+/// last leaves it read). The grid must not change while a probe of it is in use.
 template <int S>
 class ProbeT {
 public:
@@ -76,7 +77,10 @@ public:
     bool cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
                          std::uint32_t& flags);
     /// @brief L of cellValueBounds (a rigorous upper bound); 0 when it gives no bounds.
-    double valueAbsWeightSum() const { return mValueL1; }
+    double valueAbsWeightSum() {
+        if (mValueL1 < 0.0) mValueL1 = valueBoundFactor(mTable[0]);  // once, on first use
+        return mValueL1;
+    }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
     std::uint64_t fetchCount() const { return mFetches; }
 
@@ -94,6 +98,17 @@ private:
     static double valueBoundFactor(const WeightTable& table);
     static void weights(const WeightTable& table, double t, double* w);
     void fetch(const openvdb::Coord& lo);
+    /// The leaf holding a voxel (its buffer and mask), or the tile/background value there.
+    struct LeafSlot {
+        openvdb::Coord origin;
+        const float* data = nullptr;  // null: no leaf, `value` and `on` describe the region
+        const openvdb::util::NodeMask<3>* mask = nullptr;
+        float value = 0.0f;
+        bool on = false, dense = false, valid = false;
+    };
+    /// Cached by leaf-index parity: the up to 8 leaves of one footprint never collide.
+    const LeafSlot& leafSlot(const openvdb::Coord& ijk);
+    LeafSlot mLeafSlots[8];
 
     const openvdb::FloatGrid* mGrid = nullptr;
     FilterSet mFilters;
@@ -108,7 +123,7 @@ private:
     bool mCubeRangeValid = false;               // mCubeMin/Max describe the cached cube
     double mCubeMin = 0.0, mCubeMax = 0.0;
     bool mCubeHasNaN = false;
-    double mValueL1 = 0.0;                      // cellValueBounds' L (0: no bounds)
+    double mValueL1 = -1.0;                     // cellValueBounds' L (0: none; < 0: not yet)
     alignas(32) double mCube[S * S * S];        // [x][y][z], z fastest (the leaf buffer's order)
 };
 
