@@ -30,3 +30,11 @@ curvflow_module_tests(experiments curvflow_experiments)
 if(TARGET curvflow_experiments_tests)
   add_dependencies(curvflow_experiments_tests curvflow)
 endif()
+# The ITK race of `curvflow bench smooth` (tests/itk/): its own binary, registered only when
+# ITK was found and curvflow-itk-smooth is built (no ITK: no such test, rather than a skip).
+if(TARGET curvflow-itk-smooth)
+  curvflow_module_tests(itk curvflow_levelset nlohmann_json::nlohmann_json)
+  if(TARGET curvflow_itk_tests)
+    add_dependencies(curvflow_itk_tests curvflow curvflow-itk-smooth)
+  endif()
+endif()

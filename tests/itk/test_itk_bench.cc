@@ -1,0 +1,244 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file tests/itk/test_itk_bench.cc
+/// @brief The ITK race of `curvflow bench smooth` (issue 5): `curvflow-itk-smooth` runs ITK
+/// 5.2's fourth-order filters on a NRRD we write, and we read its output back. This binary
+/// is registered only when ITK was found and the executable is built (tests/CMakeLists.txt),
+/// so a build without ITK has no such test rather than a skipped one.
+///
+/// Oracles: the true sphere (radius known exactly) and the exact distance to the clean
+/// scene (levelset::shapeError); the error must fall, the radius must stay.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <openvdb/openvdb.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "curvature/util/atomic_file.h"
+#include "curvature/volume_io.h"
+#include "levelset/scenes.h"
+#include "tests/support/process.h"
+
+namespace fs = std::filesystem;
+using curvflow::test::ProcessResult;
+using curvflow::test::runCommand;
+using curvflow::test::runCurvflow;
+
+namespace {
+
+constexpr int kPad = 10;
+
+std::string itkBinary() { return std::string(CURVFLOW_BIN_DIR) + "/curvflow-itk-smooth"; }
+
+/// The same contract as bench smooth: phi / dx over the active box + kPad, no spatial fields.
+openvdb::CoordBBox writeVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& grid) {
+    openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
+    box.expand(kPad);
+    const double dx = grid.voxelSize()[0];
+    const openvdb::Coord n = box.dim();
+    std::vector<double> v;
+    auto acc = grid.getConstAccessor();
+    for (int k = 0; k < n.z(); ++k)
+        for (int j = 0; j < n.y(); ++j)
+            for (int i = 0; i < n.x(); ++i)
+                v.push_back(acc.getValue(box.min() + openvdb::Coord(i, j, k)) / dx);
+    curvflow::curvature::writeNrrdArray(
+        path, v, {std::size_t(n.x()), std::size_t(n.y()), std::size_t(n.z())});
+    return box;
+}
+
+/// ITK's output (voxels) back on `like`'s transform, world units, |phi| < 4 voxels set.
+openvdb::FloatGrid::Ptr readVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& like,
+                                      const openvdb::CoordBBox& box) {
+    const auto a = curvflow::curvature::readNrrdArray(path);
+    const openvdb::Coord n = box.dim();
+    EXPECT_EQ(a.header.sizes.size(), 3u);
+    EXPECT_EQ(a.header.sizes[0], std::size_t(n.x()));
+    const double dx = like.voxelSize()[0];
+    auto g = openvdb::FloatGrid::create(float(4 * dx));
+    g->setTransform(like.transform().copy());
+    g->setGridClass(openvdb::GRID_LEVEL_SET);
+    auto acc = g->getAccessor();
+    std::size_t idx = 0;
+    for (int k = 0; k < n.z(); ++k)
+        for (int j = 0; j < n.y(); ++j)
+            for (int i = 0; i < n.x(); ++i, ++idx) {
+                EXPECT_TRUE(std::isfinite(a.data[idx]));
+                if (std::abs(a.data[idx]) < 4.0)
+                    acc.setValue(box.min() + openvdb::Coord(i, j, k), float(a.data[idx] * dx));
+            }
+    return g;
+}
+
+class ItkSmooth : public ::testing::Test {
+protected:
+    void SetUp() override {
+        dir = fs::temp_directory_path() /
+              ("curvflow-itk-test-" + std::to_string(::getpid()) + "-" +
+               ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+    }
+    void TearDown() override { fs::remove_all(dir); }
+    fs::path dir;
+};
+
+/// Mean distance of the zero crossing from the origin, in voxels.
+double meanRadiusVoxels(const openvdb::FloatGrid& phi) {
+    const auto pts = curvflow::levelset::zeroCrossingPoints(phi);
+    double s = 0;
+    for (const auto& p : pts) s += p.length();
+    return s / double(pts.size()) / phi.voxelSize()[0];
+}
+
+}  // namespace
+
+// ITK's isotropic filter on a noisy sphere of radius 24 voxels: the RMS distance to the true
+// sphere falls by more than 3x in 20 iterations, the radius stays within 0.5 voxel (total-
+// curvature flow does not shrink a sphere), and the JSON line reports what ran.
+TEST_F(ItkSmooth, IsotropicFilterSmoothsNoisySphereAndKeepsItsRadius) {
+    const std::string spec = "sphere,voxels=48,noise=0.5,seed=3";
+    auto grid = curvflow::levelset::makeScene(spec);
+    auto truth = curvflow::levelset::parseSceneSpec(spec);
+    truth.noiseVoxels = 0;
+    const auto box = writeVoxelNrrd(dir / "in.nrrd", *grid);
+    const double before = curvflow::levelset::shapeError(*grid, truth).rmsVoxels;
+    const ProcessResult r = runCommand(itkBinary() + " --input " + (dir / "in.nrrd").string() +
+                                       " --output " + (dir / "out.nrrd").string() +
+                                       " --filter iso --iterations 20 --threads 1");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    auto out = readVoxelNrrd(dir / "out.nrrd", *grid, box);
+    const double after = curvflow::levelset::shapeError(*out, truth).rmsVoxels;
+    EXPECT_GT(before, 0.2);
+    EXPECT_LT(after, before / 3.0) << "before " << before << " after " << after;
+    EXPECT_NEAR(meanRadiusVoxels(*out), 24.0, 0.5);
+
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["iterations"].get<int>(), 20);
+    EXPECT_EQ(j["threads"].get<int>(), 1);
+    EXPECT_EQ(j["normal_process_type"].get<int>(), 0);
+    EXPECT_GE(j["normal_process_calls"].get<int>(), 1);
+    ASSERT_EQ(j["dt"].size(), 20u);
+    ASSERT_EQ(j["cumulative_ms"].size(), 20u);
+    double t = 0;
+    for (const auto& dt : j["dt"]) {  // ITK's CFL: dt <= 1/(2 * 3) voxel^2
+        EXPECT_GT(dt.get<double>(), 0.0);
+        EXPECT_LE(dt.get<double>(), 1.0 / 6.0 + 1e-9);
+        t += dt.get<double>();
+    }
+    EXPECT_NEAR(j["simulated_time_voxels2"].get<double>(), t, 1e-6);
+    EXPECT_GT(j["active_layer_voxels"].get<double>(), 1000.0);  // ~ the sphere's area in voxels
+    EXPECT_GT(j["update_ms"].get<double>(), 0.0);
+}
+
+// The anisotropic filter with the conductance bench smooth uses (sqrt(2) x 0.1 - 0.001) on the
+// noisy box-and-cylinder: the error against the clean CSG shape falls, and the snapshot of
+// the last iteration has the same zero crossing as the output.
+TEST_F(ItkSmooth, AnisotropicFilterDenoisesCsgAndSnapshotsMatchTheOutput) {
+    const std::string spec = "csg,voxels=40,noise=0.5,seed=2";
+    auto grid = curvflow::levelset::makeScene(spec);
+    auto truth = curvflow::levelset::parseSceneSpec(spec);
+    truth.noiseVoxels = 0;
+    const auto box = writeVoxelNrrd(dir / "in.nrrd", *grid);
+    const double before = curvflow::levelset::shapeError(*grid, truth).rmsVoxels;
+    const ProcessResult r = runCommand(
+        itkBinary() + " --input " + (dir / "in.nrrd").string() + " --output " +
+        (dir / "out.nrrd").string() +
+        " --filter aniso --conductance 0.1404 --iterations 15 --threads 1 --snapshots 5,15"
+        " --snapshot-prefix " + (dir / "s-").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const auto j = nlohmann::json::parse(r.out);
+    EXPECT_EQ(j["normal_process_type"].get<int>(), 1);
+    EXPECT_NEAR(j["normal_process_conductance"].get<double>(), 0.1404, 1e-6);
+    auto out = readVoxelNrrd(dir / "out.nrrd", *grid, box);
+    auto snap = readVoxelNrrd(dir / "s-0015.nrrd", *grid, box);
+    ASSERT_TRUE(fs::exists(dir / "s-0005.nrrd"));
+    const double after = curvflow::levelset::shapeError(*out, truth).rmsVoxels;
+    EXPECT_LT(after, 0.75 * before) << "before " << before << " after " << after;
+    EXPECT_NEAR(curvflow::levelset::shapeError(*snap, truth).rmsVoxels, after, 1e-4);
+}
+
+// Bad inputs: one line on stderr, exit 1 (usage) or 2 (run), no output file.
+TEST_F(ItkSmooth, BadInputsFailWithOneLineAndNoOutput) {
+    auto oneLine = [](const ProcessResult& r) {
+        return r.err.rfind("curvflow-itk-smooth: error: ", 0) == 0 &&
+               r.err.find('\n') == r.err.size() - 1;
+    };
+    const std::string out = (dir / "out.nrrd").string();
+    ProcessResult r = runCommand(itkBinary() + " --input " + (dir / "missing.nrrd").string() +
+                                 " --output " + out);
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_TRUE(oneLine(r)) << r.err;
+    EXPECT_NE(r.err.find("missing.nrrd"), std::string::npos) << r.err;
+
+    curvflow::curvature::writeNrrdArray(dir / "positive.nrrd", std::vector<double>(8 * 8 * 8, 2.0),
+                                        {8, 8, 8});
+    r = runCommand(itkBinary() + " --input " + (dir / "positive.nrrd").string() + " --output " + out);
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_TRUE(oneLine(r)) << r.err;
+    EXPECT_NE(r.err.find("no zero crossing"), std::string::npos) << r.err;
+
+    r = runCommand(itkBinary() + " --input " + (dir / "positive.nrrd").string() + " --output " +
+                   out + " --filter iso --conductance 0.2");
+    EXPECT_EQ(r.exitCode, 1);
+    EXPECT_TRUE(oneLine(r)) << r.err;
+    r = runCommand(itkBinary() + " --input x.nrrd --output " + out + " --iterations 0");
+    EXPECT_EQ(r.exitCode, 1);
+    EXPECT_TRUE(oneLine(r)) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+    for (const auto& e : fs::directory_iterator(dir)) {  // no temporary left behind
+        EXPECT_EQ(e.path().filename().string().rfind(".tmp", 0), std::string::npos) << e.path();
+    }
+}
+
+// `curvflow bench smooth` races ITK in the same run: itk-iso / itk-aniso rows for the anchor
+// sphere and the three noisy scenes, at our iteration count and at --itk-iterations, with
+// the same error metric; on the noisy scenes ITK's error falls below the input's; itk.csv
+// has the equal-error comparison; --no-itk gives no ITK rows and says so in the manifest.
+TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
+    const std::string common =
+        "--threads 1 --quiet bench smooth --voxels 24 --iterations 3 --sphere-voxels 24 "
+        "--itk-iterations 8 --out ";
+    ProcessResult r = runCurvflow(common + (dir / "with").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const auto m = nlohmann::json::parse(curvflow::readFile(dir / "with" / "manifest.json"));
+    ASSERT_TRUE(m["results"]["itk_available"].get<bool>());
+    std::istringstream csv(curvflow::readFile(dir / "with" / "results.csv"));
+    std::string line;
+    std::getline(csv, line);
+    EXPECT_NE(line.find("itk_over_ours_ms"), std::string::npos);
+    int itkRows = 0;
+    while (std::getline(csv, line)) {
+        if (line.find(",itk-") == std::string::npos) continue;
+        ++itkRows;
+        EXPECT_TRUE(line.find(",itk-iso,") != std::string::npos ||
+                    line.find(",itk-aniso,") != std::string::npos) << line;
+        EXPECT_NE(line.find(",ok,"), std::string::npos) << line;
+    }
+    EXPECT_EQ(itkRows, 4 * 2 * 2);  // 4 scenes x {iso, aniso} x {3, 8 iterations}
+    const auto& runs = m["results"]["itk_runs"];
+    ASSERT_EQ(runs.size(), 8u);
+    for (const auto& run : runs) {
+        ASSERT_TRUE(run["ok"].get<bool>()) << run.dump();
+        const auto& err = run["rms_error_voxels_at_iteration"];
+        ASSERT_TRUE(err.contains("0") && err.contains("3") && err.contains("8")) << run.dump();
+        if (run["scene"].get<std::string>().find("noise") != std::string::npos) {
+            EXPECT_LT(err["8"].get<double>(), err["0"].get<double>()) << run.dump();
+        }
+    }
+    EXPECT_EQ(m["results"]["itk_equal_error"].size(), 8u);
+    EXPECT_TRUE(fs::exists(dir / "with" / "itk.csv"));
+
+    r = runCurvflow(common + (dir / "without").string() + " --no-itk");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const auto m2 = nlohmann::json::parse(curvflow::readFile(dir / "without" / "manifest.json"));
+    EXPECT_FALSE(m2["results"]["itk_available"].get<bool>());
+    EXPECT_EQ(m2["results"]["itk_reason"].get<std::string>(), "--no-itk");
+    EXPECT_EQ(curvflow::readFile(dir / "without" / "results.csv").find(",itk-"), std::string::npos);
+    EXPECT_FALSE(fs::exists(dir / "without" / "itk.csv"));
+}
