@@ -725,6 +725,9 @@ ImageMetadata renderMetadata(const openvdb::FloatGrid& grid, const RenderSetting
         m["curvflow.samples"] = std::to_string(stats->samples);
         m["curvflow.rays"] = std::to_string(stats->rays);
         m["curvflow.hits"] = std::to_string(stats->hits);
+        m["curvflow.outsideBand"] = std::to_string(stats->outsideBand);
+        m["curvflow.transparentCells"] = std::to_string(stats->transparentCells);
+        m["curvflow.inactiveCells"] = std::to_string(stats->inactiveCells);
         m["curvflow.lengthSkippedWorld"] = num(stats->lengthSkippedWorld);
         m["curvflow.lengthMarchedWorld"] = num(stats->lengthMarchedWorld);
         m["curvflow.threads"] = std::to_string(stats->threads);
