@@ -359,6 +359,20 @@ int run(const Options& o) {
     return 0;
 }
 
+/// ITK's exception texts span several lines; an error is one line.
+std::string oneLine(std::string s) {
+    for (char& c : s) {
+        if (c == '\n' || c == '\r' || c == '\t') c = ' ';
+    }
+    std::string out;
+    for (char c : s) {
+        if (c == ' ' && (out.empty() || out.back() == ' ')) continue;
+        out += c;
+    }
+    while (!out.empty() && out.back() == ' ') out.pop_back();
+    return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -369,10 +383,10 @@ int main(int argc, char** argv) {
         }
         return run<Instrumented<itk::AnisotropicFourthOrderLevelSetImageFilter<Image, Image>>>(o);
     } catch (const UsageError& e) {
-        std::cerr << "curvflow-itk-smooth: error: " << e.what() << "\n";
+        std::cerr << "curvflow-itk-smooth: error: " << oneLine(e.what()) << "\n";
         return 1;
     } catch (const std::exception& e) {
-        std::cerr << "curvflow-itk-smooth: error: " << e.what() << "\n";
+        std::cerr << "curvflow-itk-smooth: error: " << oneLine(e.what()) << "\n";
         return 2;
     }
 }

@@ -12,6 +12,7 @@
 #include <openvdb/openvdb.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -198,7 +199,8 @@ TEST_F(ItkSmooth, BadInputsFailWithOneLineAndNoOutput) {
 
 // `curvflow bench smooth` races ITK in the same run: itk-iso / itk-aniso rows for the anchor
 // sphere and the three noisy scenes, at our iteration count and at --itk-iterations, with
-// the same error metric; on the noisy scenes ITK's error falls below the input's; itk.csv
+// the same error metric; on the noisy scenes ITK's least measured error is below the input's
+// (iso: by 10 %); itk.csv
 // has the equal-error comparison; --no-itk gives no ITK rows and says so in the manifest.
 TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
     const std::string common =
@@ -228,7 +230,16 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
         const auto& err = run["rms_error_voxels_at_iteration"];
         ASSERT_TRUE(err.contains("0") && err.contains("3") && err.contains("8")) << run.dump();
         if (run["scene"].get<std::string>().find("noise") != std::string::npos) {
-            EXPECT_LT(err["8"].get<double>(), err["0"].get<double>()) << run.dump();
+            // ITK denoises first (its one big normal-processing step); isotropic flow then
+            // rounds the CSG edges, so the error may rise again: the least error is below.
+            double least = err["0"].get<double>();
+            for (const auto& [k, e] : err.items()) {
+                if (k != "0") least = std::min(least, e.get<double>());
+            }
+            // aniso with the matched conductance 0.14 stops most of ITK's flux on this noise
+            // (measured, see docs/benchmarks/itk.md): it still lowers the error, a little.
+            const double factor = run["filter"].get<std::string>() == "iso" ? 0.9 : 1.0;
+            EXPECT_LT(least, factor * err["0"].get<double>()) << run.dump();
         }
     }
     EXPECT_EQ(m["results"]["itk_equal_error"].size(), 8u);
