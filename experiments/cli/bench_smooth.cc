@@ -233,7 +233,7 @@ ItkRun runItk(const fs::path& exe, const std::string& sceneSpec, const std::stri
     tagStream << spec.name << spec.voxels << (spec.noiseVoxels > 0 ? "-noisy" : "");
     const std::string tag = tagStream.str();
     const fs::path input = dir / (tag + ".nrrd");
-    if (!fs::exists(input)) writeVoxelNrrd(input, *grid, box);
+    writeVoxelNrrd(input, *grid, box);  // always: the name does not hold noise and seed
     run.errAt[0] = levelset::shapeError(*grid, truth).rmsVoxels;
 
     std::set<int> snaps;
@@ -256,11 +256,19 @@ ItkRun runItk(const fs::path& exe, const std::string& sceneSpec, const std::stri
     if (filter == "aniso") cmd << " --conductance " << std::setprecision(9) << conductance;
     cmd << " --snapshots " << list.str() << " --snapshot-prefix " << shellQuote(prefix.string());
     run.command = cmd.str();
-    const int rc = std::system((run.command + " > " + shellQuote(json.string()) + " 2> " +
+    // The child's stdout goes to a temporary name, renamed once it exited 0 (no half file).
+    const fs::path jsonTmp = dir / (".tmp-" + tag + "-" + filter + ".json");
+    const int rc = std::system((run.command + " > " + shellQuote(jsonTmp.string()) + " 2> " +
                                 shellQuote(log.string()))
                                    .c_str());
+    {
+        std::error_code ec;
+        if (rc == 0) fs::rename(jsonTmp, json, ec);
+        fs::remove(jsonTmp, ec);
+    }
     auto cleanup = [&] {
         std::error_code ec;
+        if (fs::exists(log) && fs::file_size(log, ec) == 0) fs::remove(log, ec);
         for (int k : snaps) {
             std::ostringstream name;
             name << prefix.string() << std::setw(4) << std::setfill('0') << k << ".nrrd";
