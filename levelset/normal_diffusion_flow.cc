@@ -34,8 +34,15 @@ using openvdb::Vec3f;
 
 /// Explicit normal-diffusion sub-step in index units: dt = 1/8 voxel^2 < 1/6 (stability).
 constexpr float kNormalDt = 0.125f;
-/// Inner band (voxels): interface voxels (|phi| < 1) and their neighbours, with a margin.
-constexpr float kInnerBand = 2.5f;
+/// Inner band (voxels) on which the normals are diffused: |phi| < 3.5. Its edge is a
+/// one-sided (zero-flux along the grid axis) boundary, which is wrong for normals that are
+/// not axis-aligned; the error diffuses inward by about 1.6 voxels per iteration (10 sub-steps
+/// of dx^2/8). With the edge at 2.5 voxels it reached the interface: a clean sphere of radius
+/// 16 voxels shrank by 0.009 voxel and roughened to 0.009 voxel RMS in 200 iterations, and a
+/// noisy one stalled at 6.6x less error; at 3.5 voxels drift and roughness are 0.0008 and
+/// 0.0024 voxel and the noisy sphere keeps improving (10x at 400 iterations). Costs a band of
+/// half-width 4 instead of 3.
+constexpr float kInnerBand = 3.5f;
 
 /// The inner band as arrays: voxel i at ijk[i], neighbours nb[i][2a] (-a) and nb[i][2a+1]
 /// (+a), -1 where the neighbour is outside the inner band. Indices follow leaf order.
@@ -209,8 +216,8 @@ public:
         const double dx = mGrid->voxelSize()[0];
         return dx * dx / 6.0;
     }
-    /// Normals (radius 1), then their divergence (radius 1).
-    int requiredHalfWidthVoxels() const override { return levelset::requiredHalfWidthVoxels(2); }
+    /// Normals on the inner band (|phi| < 3.5 voxels, gradients one-sided at its edge).
+    int requiredHalfWidthVoxels() const override { return levelset::requiredHalfWidthVoxels(3); }
 
 protected:
     bool advance(double dt, double& rms, double& maxChange) override {

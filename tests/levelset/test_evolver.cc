@@ -153,8 +153,11 @@ TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
     const double before1 = sphereDeviationVoxels(e->grid());
     std::printf("[sphere] clean discretisation RMS %.4f voxels\n",
                 shapeError(*makeScene(truth), truth).rmsVoxels);
+    // 450 iterations (simulated time 0.26 = 67 voxel^2): the fine noise goes within ~20
+    // iterations, the long-wave part of the noise decays slowly (4.4x at 20, 7.7x at 100,
+    // 8.9x at 200, 10.2x at 400 iterations).
     StopRules rules;
-    rules.maxIterations = 60;
+    rules.maxIterations = 450;
     double prev = std::numeric_limits<double>::infinity(), worstRise = 0.0;
     const RunResult r = run(*e, rules, [&](const openvdb::FloatGrid&, const StepStats& s) {
         worstRise = std::max(worstRise, (s.energy - prev) / prev);
@@ -168,10 +171,9 @@ TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
                 "best-fit sphere %.4f -> %.4f (%.1fx); energy %.4g -> %.4g, worst relative "
                 "rise %.2g\n", before, after, before / after, before1, after1, before1 / after1,
                 r.initial.energy, r.last.energy, worstRise);
-    // Measured 6.2x / 7.0x. NOTE: the issue asks 10x; a smooth residual of ~0.04 voxel stays
-    // (it grows with the tracker's renormalisation iterations: 0.040 at 1, 0.048 at 4).
-    EXPECT_GT(before / after, 5.0);
-    EXPECT_GT(before1 / after1, 6.0);
+    // The issue's bar: the RMS distance to the true sphere falls at least 10x.
+    EXPECT_GT(before / after, 10.0);
+    EXPECT_GT(before1 / after1, 10.0);
     EXPECT_LT(worstRise, 1e-3);
     EXPECT_LT(r.last.energy, 0.5 * r.initial.energy);
 }
