@@ -96,6 +96,17 @@ double median(std::vector<double> v) {
     return v[v.size() / 2];
 }
 
+/// Render `repeats` times; the median time, the last image and its counters.
+double timedRender(const openvdb::FloatGrid& grid, const render::RenderSettings& s, int repeats,
+                   render::Image& img, render::RenderStats& st) {
+    std::vector<double> secs;
+    for (int r = 0; r < repeats; ++r) {
+        img = render::render(grid, s, &st);
+        secs.push_back(st.seconds);
+    }
+    return median(secs);
+}
+
 int runBench(const BenchRenderOptions& o, const CLI::App& app, const GlobalOptions& global) {
     Manifest manifest("bench render", global);
     manifest.recordOptions(app);
@@ -134,14 +145,9 @@ int runBench(const BenchRenderOptions& o, const CLI::App& app, const GlobalOptio
         nlohmann::json vol;
         for (int threads : {1, 2}) {
             s.threads = threads;
-            std::vector<double> secs;
             render::RenderStats st;
             render::Image img;
-            for (int r = 0; r < o.repeats; ++r) {
-                img = render::render(*ml, s, &st);
-                secs.push_back(st.seconds);
-            }
-            const double sec = median(secs);
+            const double sec = timedRender(*ml, s, o.repeats, img, st);
             const double perThread = st.samples / sec / threads;
             std::printf("  curvflow  %d thread(s): %.3f s, %llu samples, %.2f M samples/s/thread\n",
                         threads, sec, (unsigned long long)st.samples, perThread * 1e-6);
@@ -228,14 +234,9 @@ int runBench(const BenchRenderOptions& o, const CLI::App& app, const GlobalOptio
         ss.aovs = {"depth", "total"};
         for (int threads : {1, 2}) {
             ss.threads = threads;
-            std::vector<double> secs;
             render::RenderStats st;
             render::Image img;
-            for (int r = 0; r < o.repeats; ++r) {
-                img = render::render(*ls, ss, &st);
-                secs.push_back(st.seconds);
-            }
-            const double sec = median(secs);
+            const double sec = timedRender(*ls, ss, o.repeats, img, st);
             std::printf("  curvflow %d thread(s): %.3f s, %llu samples (%llu in inactive cells), %llu hits, "
                         "skipped %.0f%%\n",
                         threads, sec, (unsigned long long)st.samples,
