@@ -1,10 +1,15 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file curvature/probe.cc
 /// @brief Separable convolution probe (paper Sec. 4): per-axis weights, an S^3 neighbourhood
-/// fetched from the leaf buffers once per cell, contractions z -> y -> x, chain rule to world.
+/// fetched from the leaf buffers once per cell, contractions, chain rule to world.
+///
+/// Two contractions, chosen per probe object: portable scalar loops (z -> y -> x: the z-row
+/// dot products first), and, where the CPU has AVX2 and FMA (checked once at run time; the
+/// build stays portable), x -> y -> z over z-rows held as 4-double vectors, which needs no
+/// horizontal sum until the last 10 dot products. They agree to round-off.
 ///
 /// Multiply-adds per probe (S = support, D = kernel degree), the arithmetic limit quoted in
-/// docs/benchmarks/probe.md:
+/// docs/benchmarks.md:
 ///   weights: 3 axes x (value + d1 + d2 as needed) x S x D       (Horner)
 ///   Need::Value:    S^3 + S^2 + S
 ///   Need::Gradient: 2 S^3 + 3 S^2 + 4 S
@@ -15,7 +20,17 @@
 
 #include <Eigen/LU>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <string_view>
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define CF_PROBE_X86 1
+#include <immintrin.h>
+#else
+#define CF_PROBE_X86 0
+#endif
 
 #include "curvature/util/error.h"
 
@@ -77,7 +92,7 @@ double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
         for (int j = 0; j < S; ++j) lip += i * std::abs(table.c[i][j]);
     }
     double l = 0.0;
-    double w[S];
+    double w[kRow];
     for (int k = 0; k <= kN; ++k) {
         weights(table, static_cast<double>(k) / kN, w);
         double sum = 0.0;
@@ -88,12 +103,28 @@ double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
     return l * l * l;
 }
 
+/// Horner over all kRow weights at once (the padding columns evaluate to 0).
 template <int S>
 inline void ProbeT<S>::weights(const WeightTable& table, double t, double* w) {
-    for (int j = 0; j < S; ++j) w[j] = table.c[table.degree][j];
+    for (int j = 0; j < kRow; ++j) w[j] = table.c[table.degree][j];
     for (int i = table.degree - 1; i >= 0; --i) {
-        for (int j = 0; j < S; ++j) w[j] = w[j] * t + table.c[i][j];
+        for (int j = 0; j < kRow; ++j) w[j] = w[j] * t + table.c[i][j];
     }
+}
+
+template <int S>
+bool ProbeT<S>::cpuHasAvx2Fma() {
+#if CF_PROBE_X86
+    static const bool has = [] {
+        const char* off = std::getenv("CURVFLOW_NO_AVX2");  // A/B switch for benchmarks
+        if (off && *off && std::string_view(off) != "0") return false;
+        __builtin_cpu_init();
+        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    }();
+    return has;
+#else
+    return false;
+#endif
 }
 
 template <int S>
@@ -109,7 +140,7 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     affineOf(grid, A, t);
     mJ = A.inverse();
     mIndexOffset = -(mJ * t);
-    for (double& c : mCube) c = 0.0;
+    for (double& c : mCube) c = 0.0;  // the z-padding stays 0 for good
 }
 
 template <int S>
@@ -124,15 +155,57 @@ const typename ProbeT<S>::LeafSlot& ProbeT<S>::leafSlot(const openvdb::Coord& ij
     slot.valid = true;
     slot.origin = origin;
     if (const LeafT* leaf = mAccessor.probeConstLeaf(origin)) {
+        using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
+        const MaskT& mask = leaf->getValueMask();
         slot.data = leaf->buffer().data();
-        slot.mask = &leaf->getValueMask();
-        slot.dense = slot.mask->isOn();
+        // the mask's words as bytes: byte (8 x + y) holds the z-bits of leaf row (x, y)
+        slot.activeBytes = reinterpret_cast<const std::uint8_t*>(
+            &const_cast<MaskT&>(mask).template getWord<std::uint64_t>(0));
+        slot.dense = mask.isOn();
     } else {
+        float value = 0.0f;
+        const bool on = mAccessor.probeValue(origin, value);
         slot.data = nullptr;
-        slot.mask = nullptr;
-        slot.on = mAccessor.probeValue(origin, slot.value);
+        slot.activeBytes = nullptr;
+        for (float& v : slot.tileRow) v = value;
+        slot.tileActive = on ? 0xFF : 0x00;
+        slot.dense = on;
     }
     return slot;
+}
+
+template <int S>
+template <int NZ>
+bool ProbeT<S>::fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
+                          bool checkMasks) {
+    const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;  // z0 + NZ <= 8
+    constexpr unsigned kBitsA = (1u << NZ) - 1u, kBitsB = (1u << (S - NZ)) - 1u;
+    bool allActive = true;
+    for (int x = 0; x < S; ++x) {
+        const int ix = (bx + x) >> 3, lx = (bx + x) & 7;
+        for (int y = 0; y < S; ++y) {
+            const int iy = (by + y) >> 3, ly = (by + y) & 7;
+            const unsigned row = static_cast<unsigned>((lx << 3) | ly);  // leaf row (lx, ly)
+            double* dst = mCube + (x * S + y) * kRow;
+            const LeafSlot& a = *slots[ix][iy][0];
+            const float* pa = (a.data ? a.data + (row << 3) : a.tileRow) + z0;
+            for (int z = 0; z < NZ; ++z) dst[z] = pa[z];
+            if constexpr (NZ < S) {
+                const LeafSlot& b = *slots[ix][iy][1];
+                const float* pb = b.data ? b.data + (row << 3) : b.tileRow;
+                for (int z = 0; z < S - NZ; ++z) dst[NZ + z] = pb[z];
+                if (checkMasks) {
+                    const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
+                    const unsigned mb = b.activeBytes ? b.activeBytes[row] : b.tileActive;
+                    allActive &= ((ma >> z0) & kBitsA) == kBitsA && (mb & kBitsB) == kBitsB;
+                }
+            } else if (checkMasks) {
+                const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
+                allActive &= ((ma >> z0) & kBitsA) == kBitsA;
+            }
+        }
+    }
+    return allActive;
 }
 
 template <int S>
@@ -141,64 +214,34 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
     constexpr int kDim = LeafT::DIM;  // 8
     static_assert(S <= kDim, "footprint wider than a leaf");
     ++mFetches;
-    bool allActive = true;
-    // Split the footprint [lo, lo + S) at leaf boundaries: at most two runs per axis.
-    int start[3][2], len[3][2], nseg[3];
-    for (int a = 0; a < 3; ++a) {
-        const int first = lo[a];
-        const int firstLeafEnd = (first & ~(kDim - 1)) + kDim;
-        if (first + S <= firstLeafEnd) {
-            nseg[a] = 1;
-            start[a][0] = first;
-            len[a][0] = S;
-        } else {
-            nseg[a] = 2;
-            start[a][0] = first;
-            len[a][0] = firstLeafEnd - first;
-            start[a][1] = firstLeafEnd;
-            len[a][1] = S - len[a][0];
-        }
-    }
-    for (int sx = 0; sx < nseg[0]; ++sx) {
-        for (int sy = 0; sy < nseg[1]; ++sy) {
-            for (int sz = 0; sz < nseg[2]; ++sz) {
-                const openvdb::Coord c0(start[0][sx], start[1][sy], start[2][sz]);
-                const int x0 = c0[0] - lo[0], y0 = c0[1] - lo[1], z0 = c0[2] - lo[2];
-                const int nx = len[0][sx], ny = len[1][sy], nz = len[2][sz];
-                const LeafSlot& slot = leafSlot(c0);
-                if (slot.data) {
-                    const float* data = slot.data;
-                    const auto& mask = *slot.mask;
-                    const bool dense = slot.dense;
-                    for (int x = 0; x < nx; ++x) {
-                        for (int y = 0; y < ny; ++y) {
-                            const openvdb::Index base = LeafT::coordToOffset(
-                                openvdb::Coord(c0[0] + x, c0[1] + y, c0[2]));
-                            double* dst = mCube + ((x0 + x) * S + (y0 + y)) * S + z0;
-                            for (int z = 0; z < nz; ++z) dst[z] = data[base + z];
-                            if (!dense) {
-                                // the z-run's nz bits lie in one byte of the mask: the
-                                // leaf row (x, y) is bits [8 (8x + y), 8 (8x + y) + 8)
-                                const unsigned row =
-                                    mask.template getWord<std::uint8_t>(base >> 3);
-                                const unsigned bits = ((1u << nz) - 1u) << (base & 7u);
-                                allActive &= (row & bits) == bits;
-                            }
-                        }
-                    }
-                } else {
-                    // a tile or the background: one value for the whole run
-                    const float value = slot.value;
-                    allActive &= slot.on;
-                    for (int x = 0; x < nx; ++x) {
-                        for (int y = 0; y < ny; ++y) {
-                            double* dst = mCube + ((x0 + x) * S + (y0 + y)) * S + z0;
-                            for (int z = 0; z < nz; ++z) dst[z] = value;
-                        }
-                    }
-                }
+    // The footprint [lo, lo + S)^3 meets at most two leaves along each axis.
+    const openvdb::Coord base = lo & ~(kDim - 1);
+    const int n[3] = {(lo[0] & (kDim - 1)) + S > kDim ? 2 : 1,
+                      (lo[1] & (kDim - 1)) + S > kDim ? 2 : 1,
+                      (lo[2] & (kDim - 1)) + S > kDim ? 2 : 1};
+    const LeafSlot* slots[2][2][2] = {};
+    bool dense = true;
+    for (int ix = 0; ix < n[0]; ++ix) {
+        for (int iy = 0; iy < n[1]; ++iy) {
+            for (int iz = 0; iz < n[2]; ++iz) {
+                const LeafSlot& s = leafSlot(base.offsetBy(kDim * ix, kDim * iy, kDim * iz));
+                slots[ix][iy][iz] = &s;
+                dense &= s.dense;
             }
         }
+    }
+    const int nz = std::min(S, kDim - (lo[2] & (kDim - 1)));  // z-run in the first leaf
+    bool allActive = true;
+    // NZ a template argument: fixed-length row copies, one branch per fetch, not per row
+    switch (nz) {
+        case 1: allActive = fetchRows<1>(lo, slots, !dense); break;
+        case 2: allActive = fetchRows<(S >= 2 ? 2 : 1)>(lo, slots, !dense); break;
+        case 3: allActive = fetchRows<(S >= 3 ? 3 : 1)>(lo, slots, !dense); break;
+        case 4: allActive = fetchRows<(S >= 4 ? 4 : 1)>(lo, slots, !dense); break;
+        case 5: allActive = fetchRows<(S >= 5 ? 5 : 1)>(lo, slots, !dense); break;
+        case 6: allActive = fetchRows<(S >= 6 ? 6 : 1)>(lo, slots, !dense); break;
+        case 7: allActive = fetchRows<(S >= 7 ? 7 : 1)>(lo, slots, !dense); break;
+        default: allActive = fetchRows<(S >= 8 ? 8 : 1)>(lo, slots, !dense); break;
     }
     mCubeAllActive = allActive;
     mCubeRangeValid = false;
@@ -221,10 +264,13 @@ bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, doubl
     if (!mCubeRangeValid) {
         double m = mCube[0], M = mCube[0];
         bool nan = false;
-        for (double v : mCube) {
-            m = std::min(m, v);
-            M = std::max(M, v);
-            nan |= std::isnan(v);
+        for (int r = 0; r < S * S; ++r) {
+            for (int z = 0; z < S; ++z) {  // not the row's zero padding
+                const double v = mCube[r * kRow + z];
+                m = std::min(m, v);
+                M = std::max(M, v);
+                nan |= std::isnan(v);
+            }
         }
         mCubeMin = m;
         mCubeMax = M;
@@ -237,6 +283,204 @@ bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, doubl
     lo = mid - half;
     hi = mid + half;
     return true;
+}
+
+namespace {
+// Derivative slots of a contraction: index-space f and its first and second partials.
+enum : int { kF = 0, kFx, kFy, kFz, kFxx, kFxy, kFxz, kFyy, kFyz, kFzz, kDerivCount };
+}  // namespace
+
+template <int S>
+void ProbeT<S>::contractScalar(const double (&w)[3][3][kRow], int order, double* d) const {
+    const double* wx0 = w[0][0]; const double* wy0 = w[0][1]; const double* wz0 = w[0][2];
+    if (order == 0) {
+        double zy[S];  // contract z, then y, then x
+        for (int x = 0; x < S; ++x) {
+            double acc = 0.0;
+            for (int y = 0; y < S; ++y) {
+                const double* c = mCube + (x * S + y) * kRow;
+                double s = 0.0;
+                for (int z = 0; z < S; ++z) s += wz0[z] * c[z];
+                acc += wy0[y] * s;
+            }
+            zy[x] = acc;
+        }
+        double v = 0.0;
+        for (int x = 0; x < S; ++x) v += wx0[x] * zy[x];
+        d[kF] = v;
+        return;
+    }
+    const double* wx1 = w[1][0]; const double* wy1 = w[1][1]; const double* wz1 = w[1][2];
+    if (order == 1) {
+        // z: Z0, Z1 planes; y: Y0Z0, Y1Z0, Y0Z1 lines; x: f, fx, fy, fz
+        double y0z0[S], y1z0[S], y0z1[S];
+        for (int x = 0; x < S; ++x) {
+            double a00 = 0, a10 = 0, a01 = 0;
+            for (int y = 0; y < S; ++y) {
+                const double* c = mCube + (x * S + y) * kRow;
+                double z0 = 0, z1 = 0;
+                for (int z = 0; z < S; ++z) {
+                    z0 += wz0[z] * c[z];
+                    z1 += wz1[z] * c[z];
+                }
+                a00 += wy0[y] * z0;
+                a10 += wy1[y] * z0;
+                a01 += wy0[y] * z1;
+            }
+            y0z0[x] = a00; y1z0[x] = a10; y0z1[x] = a01;
+        }
+        double f = 0, fx = 0, fy = 0, fz = 0;
+        for (int x = 0; x < S; ++x) {
+            f += wx0[x] * y0z0[x];
+            fx += wx1[x] * y0z0[x];
+            fy += wx0[x] * y1z0[x];
+            fz += wx0[x] * y0z1[x];
+        }
+        d[kF] = f; d[kFx] = fx; d[kFy] = fy; d[kFz] = fz;
+        return;
+    }
+    const double* wx2 = w[2][0]; const double* wy2 = w[2][1]; const double* wz2 = w[2][2];
+    double y0z0[S], y1z0[S], y2z0[S], y0z1[S], y1z1[S], y0z2[S];
+    for (int x = 0; x < S; ++x) {
+        double a00 = 0, a10 = 0, a20 = 0, a01 = 0, a11 = 0, a02 = 0;
+        for (int y = 0; y < S; ++y) {
+            const double* c = mCube + (x * S + y) * kRow;
+            double z0 = 0, z1 = 0, z2 = 0;
+            for (int z = 0; z < S; ++z) {
+                z0 += wz0[z] * c[z];
+                z1 += wz1[z] * c[z];
+                z2 += wz2[z] * c[z];
+            }
+            a00 += wy0[y] * z0;
+            a10 += wy1[y] * z0;
+            a20 += wy2[y] * z0;
+            a01 += wy0[y] * z1;
+            a11 += wy1[y] * z1;
+            a02 += wy0[y] * z2;
+        }
+        y0z0[x] = a00; y1z0[x] = a10; y2z0[x] = a20;
+        y0z1[x] = a01; y1z1[x] = a11; y0z2[x] = a02;
+    }
+    double f = 0, fx = 0, fy = 0, fz = 0, fxx = 0, fyy = 0, fzz = 0, fxy = 0, fxz = 0, fyz = 0;
+    for (int x = 0; x < S; ++x) {
+        f += wx0[x] * y0z0[x];
+        fx += wx1[x] * y0z0[x];
+        fxx += wx2[x] * y0z0[x];
+        fy += wx0[x] * y1z0[x];
+        fxy += wx1[x] * y1z0[x];
+        fyy += wx0[x] * y2z0[x];
+        fz += wx0[x] * y0z1[x];
+        fxz += wx1[x] * y0z1[x];
+        fyz += wx0[x] * y1z1[x];
+        fzz += wx0[x] * y0z2[x];
+    }
+    d[kF] = f; d[kFx] = fx; d[kFy] = fy; d[kFz] = fz;
+    d[kFxx] = fxx; d[kFxy] = fxy; d[kFxz] = fxz; d[kFyy] = fyy; d[kFyz] = fyz; d[kFzz] = fzz;
+}
+
+#if CF_PROBE_X86
+// The helpers pass __m256d by value; they are always inlined into AVX2 code, so no ABI
+// between differently compiled functions is involved.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpsabi"
+namespace simd {
+
+#define CF_AVX2 __attribute__((target("avx2,fma"), always_inline)) inline
+
+/// [sum a, sum b, sum c, sum d]
+CF_AVX2 __m256d sum4(__m256d a, __m256d b, __m256d c, __m256d d) {
+    const __m256d ab = _mm256_hadd_pd(a, b);  // a0+a1, b0+b1, a2+a3, b2+b3
+    const __m256d cd = _mm256_hadd_pd(c, d);
+    return _mm256_add_pd(_mm256_permute2f128_pd(ab, cd, 0x20), _mm256_permute2f128_pd(ab, cd, 0x31));
+}
+
+/// sum_v t[v] * wz[4 v .. 4 v + 4), elementwise: the NV vectors of a z-row folded into one
+template <int NV>
+CF_AVX2 __m256d fold(const __m256d* t, const double* wz) {
+    __m256d p = _mm256_mul_pd(t[0], _mm256_load_pd(wz));
+    for (int v = 1; v < NV; ++v) p = _mm256_fmadd_pd(t[v], _mm256_load_pd(wz + 4 * v), p);
+    return p;
+}
+
+/// Contraction x -> y -> z with the z-rows as NV vectors of 4 doubles: x and y weights are
+/// broadcast, so every step is a vertical FMA; only the 10 final z dot products reduce across
+/// a vector. Multiply-adds in vector instructions for S = 4, Hessian: 48 + 24 + 10.
+template <int S, int KR, int ORDER>
+__attribute__((target("avx2,fma"))) void contract(const double* cube,
+                                                  const double (&w)[3][3][KR], double* d) {
+    constexpr int NV = KR / 4;
+    const __m256d zero = _mm256_setzero_pd();
+    __m256d t00[NV], t10[NV], t20[NV], t01[NV], t11[NV], t02[NV];
+    for (int v = 0; v < NV; ++v) t00[v] = t10[v] = t20[v] = t01[v] = t11[v] = t02[v] = zero;
+    for (int y = 0; y < S; ++y) {
+        __m256d a0[NV], a1[NV], a2[NV];  // x-contracted z-rows of this y
+        for (int v = 0; v < NV; ++v) a0[v] = a1[v] = a2[v] = zero;
+        for (int x = 0; x < S; ++x) {
+            const double* row = cube + (x * S + y) * KR;
+            const __m256d b0 = _mm256_set1_pd(w[0][0][x]);  // orders above ORDER: unset
+            const __m256d b1 = ORDER >= 1 ? _mm256_set1_pd(w[1][0][x]) : zero;
+            const __m256d b2 = ORDER >= 2 ? _mm256_set1_pd(w[2][0][x]) : zero;
+            for (int v = 0; v < NV; ++v) {
+                const __m256d c = _mm256_load_pd(row + 4 * v);
+                a0[v] = _mm256_fmadd_pd(b0, c, a0[v]);
+                if constexpr (ORDER >= 1) a1[v] = _mm256_fmadd_pd(b1, c, a1[v]);
+                if constexpr (ORDER >= 2) a2[v] = _mm256_fmadd_pd(b2, c, a2[v]);
+            }
+        }
+        const __m256d y0 = _mm256_set1_pd(w[0][1][y]);
+        const __m256d y1 = ORDER >= 1 ? _mm256_set1_pd(w[1][1][y]) : zero;
+        const __m256d y2 = ORDER >= 2 ? _mm256_set1_pd(w[2][1][y]) : zero;
+        for (int v = 0; v < NV; ++v) {
+            t00[v] = _mm256_fmadd_pd(y0, a0[v], t00[v]);
+            if constexpr (ORDER >= 1) {
+                t10[v] = _mm256_fmadd_pd(y0, a1[v], t10[v]);
+                t01[v] = _mm256_fmadd_pd(y1, a0[v], t01[v]);
+            }
+            if constexpr (ORDER >= 2) {
+                t20[v] = _mm256_fmadd_pd(y0, a2[v], t20[v]);
+                t11[v] = _mm256_fmadd_pd(y1, a1[v], t11[v]);
+                t02[v] = _mm256_fmadd_pd(y2, a0[v], t02[v]);
+            }
+        }
+    }
+    // z: elementwise products with the z-weights, then 4 horizontal sums at a time
+    const double* wz0 = w[0][2];
+    const double* wz1 = w[1][2];
+    const double* wz2 = w[2][2];
+    alignas(32) double r[12];
+    if constexpr (ORDER == 0) {
+        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), zero, zero, zero));
+        d[kF] = r[0];
+    } else if constexpr (ORDER == 1) {
+        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0), fold<NV>(t00, wz1)));
+        d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
+    } else {
+        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0), fold<NV>(t00, wz1)));
+        _mm256_store_pd(r + 4, sum4(fold<NV>(t20, wz0), fold<NV>(t11, wz0), fold<NV>(t10, wz1), fold<NV>(t02, wz0)));
+        _mm256_store_pd(r + 8, sum4(fold<NV>(t01, wz1), fold<NV>(t00, wz2), zero, zero));
+        d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
+        d[kFxx] = r[4]; d[kFxy] = r[5]; d[kFxz] = r[6]; d[kFyy] = r[7];
+        d[kFyz] = r[8]; d[kFzz] = r[9];
+    }
+}
+
+#undef CF_AVX2
+}  // namespace simd
+#pragma GCC diagnostic pop
+#endif
+
+template <int S>
+void ProbeT<S>::contractAvx2(const double (&w)[3][3][kRow], int order, double* d) const {
+#if CF_PROBE_X86
+    if constexpr (kRow % 4 == 0) {
+        switch (order) {
+            case 0: simd::contract<S, kRow, 0>(mCube, w, d); return;
+            case 1: simd::contract<S, kRow, 1>(mCube, w, d); return;
+            default: simd::contract<S, kRow, 2>(mCube, w, d); return;
+        }
+    }
+#endif
+    contractScalar(w, order, d);
 }
 
 template <int S>
@@ -259,96 +503,21 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     if (lo != mCachedLo) fetch(lo);
     if (!mCubeAllActive) out.flags |= kOutsideBand;
 
-    // per-axis weights: w[order][axis][j]
-    double w[3][3][S];
+    // per-axis weights: w[order][axis][j], z-rows padded with zero weights
+    alignas(32) double w[3][3][kRow];
     const int maxOrder = static_cast<int>(need);
     for (int o = 0; o <= maxOrder; ++o) {
         for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
     }
-    const double* wx0 = w[0][0]; const double* wy0 = w[0][1]; const double* wz0 = w[0][2];
-
-    if (need == Need::Value) {
-        double zy[S];  // contract z, then y, then x
-        for (int x = 0; x < S; ++x) {
-            double acc = 0.0;
-            for (int y = 0; y < S; ++y) {
-                const double* c = mCube + (x * S + y) * S;
-                double s = 0.0;
-                for (int z = 0; z < S; ++z) s += wz0[z] * c[z];
-                acc += wy0[y] * s;
-            }
-            zy[x] = acc;
-        }
-        double v = 0.0;
-        for (int x = 0; x < S; ++x) v += wx0[x] * zy[x];
-        out.value = v;
-        return out;
-    }
-
-    const double* wx1 = w[1][0]; const double* wy1 = w[1][1]; const double* wz1 = w[1][2];
-    double f = 0, fx = 0, fy = 0, fz = 0;
-    double fxx = 0, fyy = 0, fzz = 0, fxy = 0, fxz = 0, fyz = 0;
-    if (need == Need::Gradient) {
-        // z: Z0, Z1 planes; y: Y0Z0, Y1Z0, Y0Z1 lines; x: f, fx, fy, fz
-        double y0z0[S], y1z0[S], y0z1[S];
-        for (int x = 0; x < S; ++x) {
-            double a00 = 0, a10 = 0, a01 = 0;
-            for (int y = 0; y < S; ++y) {
-                const double* c = mCube + (x * S + y) * S;
-                double z0 = 0, z1 = 0;
-                for (int z = 0; z < S; ++z) {
-                    z0 += wz0[z] * c[z];
-                    z1 += wz1[z] * c[z];
-                }
-                a00 += wy0[y] * z0;
-                a10 += wy1[y] * z0;
-                a01 += wy0[y] * z1;
-            }
-            y0z0[x] = a00; y1z0[x] = a10; y0z1[x] = a01;
-        }
-        for (int x = 0; x < S; ++x) {
-            f += wx0[x] * y0z0[x];
-            fx += wx1[x] * y0z0[x];
-            fy += wx0[x] * y1z0[x];
-            fz += wx0[x] * y0z1[x];
-        }
+    double d[kDerivCount];
+    if (mVectorized) {
+        contractAvx2(w, maxOrder, d);
     } else {
-        const double* wx2 = w[2][0]; const double* wy2 = w[2][1]; const double* wz2 = w[2][2];
-        double y0z0[S], y1z0[S], y2z0[S], y0z1[S], y1z1[S], y0z2[S];
-        for (int x = 0; x < S; ++x) {
-            double a00 = 0, a10 = 0, a20 = 0, a01 = 0, a11 = 0, a02 = 0;
-            for (int y = 0; y < S; ++y) {
-                const double* c = mCube + (x * S + y) * S;
-                double z0 = 0, z1 = 0, z2 = 0;
-                for (int z = 0; z < S; ++z) {
-                    z0 += wz0[z] * c[z];
-                    z1 += wz1[z] * c[z];
-                    z2 += wz2[z] * c[z];
-                }
-                a00 += wy0[y] * z0;
-                a10 += wy1[y] * z0;
-                a20 += wy2[y] * z0;
-                a01 += wy0[y] * z1;
-                a11 += wy1[y] * z1;
-                a02 += wy0[y] * z2;
-            }
-            y0z0[x] = a00; y1z0[x] = a10; y2z0[x] = a20;
-            y0z1[x] = a01; y1z1[x] = a11; y0z2[x] = a02;
-        }
-        for (int x = 0; x < S; ++x) {
-            f += wx0[x] * y0z0[x];
-            fx += wx1[x] * y0z0[x];
-            fxx += wx2[x] * y0z0[x];
-            fy += wx0[x] * y1z0[x];
-            fxy += wx1[x] * y1z0[x];
-            fyy += wx0[x] * y2z0[x];
-            fz += wx0[x] * y0z1[x];
-            fxz += wx1[x] * y0z1[x];
-            fyz += wx0[x] * y1z1[x];
-            fzz += wx0[x] * y0z2[x];
-        }
+        contractScalar(w, maxOrder, d);
     }
-    out.value = f;
+    out.value = d[kF];
+    if (need == Need::Value) return out;
+    const double fx = d[kFx], fy = d[kFy], fz = d[kFz];
     // chain rule to world: g_w = J^T g_i, H_w = J^T H_i J  (J = d(index)/d(world))
     if (mJ(0, 1) == 0.0 && mJ(0, 2) == 0.0 && mJ(1, 0) == 0.0 && mJ(1, 2) == 0.0 &&
         mJ(2, 0) == 0.0 && mJ(2, 1) == 0.0) {
@@ -356,15 +525,16 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
         const double jx = mJ(0, 0), jy = mJ(1, 1), jz = mJ(2, 2);
         out.gradient = Eigen::Vector3d(jx * fx, jy * fy, jz * fz);
         if (need == Need::Hessian) {
-            const double hxy = jx * jy * fxy, hxz = jx * jz * fxz, hyz = jy * jz * fyz;
-            out.hessian << jx * jx * fxx, hxy, hxz, hxy, jy * jy * fyy, hyz, hxz, hyz, jz * jz * fzz;
+            const double hxy = jx * jy * d[kFxy], hxz = jx * jz * d[kFxz], hyz = jy * jz * d[kFyz];
+            out.hessian << jx * jx * d[kFxx], hxy, hxz, hxy, jy * jy * d[kFyy], hyz, hxz, hyz,
+                jz * jz * d[kFzz];
         }
     } else {
         const Eigen::Vector3d gi(fx, fy, fz);
         out.gradient.noalias() = mJ.transpose() * gi;
         if (need == Need::Hessian) {
             Eigen::Matrix3d Hi;
-            Hi << fxx, fxy, fxz, fxy, fyy, fyz, fxz, fyz, fzz;
+            Hi << d[kFxx], d[kFxy], d[kFxz], d[kFxy], d[kFyy], d[kFyz], d[kFxz], d[kFyz], d[kFzz];
             out.hessian.noalias() = mJ.transpose() * Hi * mJ;
         }
     }

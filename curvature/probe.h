@@ -4,7 +4,8 @@
 /// by separable convolution with a FilterSet (paper Sec. 4).
 ///
 /// Per probe: S weights per axis per derivative order at the fractional offset, then the S^3
-/// neighbourhood is contracted x -> y -> z. Derivatives are taken in index space and mapped to
+/// neighbourhood is contracted (x -> y -> z with AVX2 + FMA, chosen at run time when the CPU
+/// has them; z -> y -> x otherwise). Derivatives are taken in index space and mapped to
 /// world space with the chain rule on the (affine) index-from-world Jacobian, so anisotropic,
 /// rotated and sheared voxels are handled exactly:
 ///   g_w = J^T g_i,  H_w = J^T H_i J,  J = d(index)/d(world).
@@ -83,32 +84,55 @@ public:
     }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
     std::uint64_t fetchCount() const { return mFetches; }
+    /// @brief Use the AVX2 + FMA contraction (default: when the CPU has both). The two paths
+    /// agree to round-off (a test holds them to 1e-12 relative); off gives the portable
+    /// scalar loops, e.g. for an A/B benchmark. Has no effect where the CPU lacks AVX2.
+    void setVectorized(bool on) { mVectorized = on && cpuHasAvx2Fma(); }
+    bool vectorized() const { return mVectorized; }
+    /// @brief Whether this CPU runs the vectorized contraction (x86-64 with AVX2 and FMA).
+    static bool cpuHasAvx2Fma();
 
     /// Highest polynomial degree a kernel piece may have.
     static constexpr int kMaxDegree = 15;
+    /// Length of a z-row of the cached cube: S rounded up to whole 4-double vectors (S = 2
+    /// stays 2). The padding holds zeros, and so do the z-weights there.
+    static constexpr int kRow = S <= 2 ? S : (S + 3) / 4 * 4;
 
 private:
     /// One kernel as S weight polynomials, coefficient-major so Horner runs over all S weights
-    /// at once: w[j](t) = sum_i c[i][j] t^i (zero rows pad a kernel narrower than S).
+    /// at once: w[j](t) = sum_i c[i][j] t^i (zero columns pad a kernel narrower than S and the
+    /// row up to kRow).
     struct WeightTable {
         int degree = 0;
-        double c[kMaxDegree + 1][S] = {};
+        alignas(32) double c[kMaxDegree + 1][kRow] = {};
     };
     static void setTable(WeightTable& table, const Kernel1D& k);
     static double valueBoundFactor(const WeightTable& table);
     static void weights(const WeightTable& table, double t, double* w);
     void fetch(const openvdb::Coord& lo);
-    /// The leaf holding a voxel (its buffer and mask), or the tile/background value there.
+    void contractScalar(const double (&w)[3][3][kRow], int order, double* d) const;
+    void contractAvx2(const double (&w)[3][3][kRow], int order, double* d) const;
+    /// The leaf holding a voxel, or the tile/background value there. Either way a z-run of
+    /// row (lx, ly) of the leaf starts at data + (((lx << 6) | (ly << 3)) & rowMask), and its
+    /// active bits are byte ((lx << 3 | ly) & (rowMask >> 3)) of activeBytes, so a tile reads
+    /// like a leaf: its one row and its one mask byte are the slot's own.
     struct LeafSlot {
         openvdb::Coord origin;
-        const float* data = nullptr;  // null: no leaf, `value` and `on` describe the region
-        const openvdb::util::NodeMask<3>* mask = nullptr;
-        float value = 0.0f;
-        bool on = false, dense = false, valid = false;
+        const float* data = nullptr;
+        const std::uint8_t* activeBytes = nullptr;
+        unsigned rowMask = 0;
+        bool dense = false, valid = false;  // dense: every voxel active
+        float tileRow[8] = {};
+        std::uint8_t tileActive = 0;
     };
     /// Cached by leaf-index parity: the up to 8 leaves of one footprint never collide.
     const LeafSlot& leafSlot(const openvdb::Coord& ijk);
     LeafSlot mLeafSlots[8];
+    /// Copy the footprint's S x S z-rows, NZ of each from the first leaf along z and S - NZ
+    /// from the next; @return whether every voxel copied is active.
+    template <int NZ>
+    bool fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
+                   bool checkMasks);
 
     const openvdb::FloatGrid* mGrid = nullptr;
     FilterSet mFilters;
@@ -124,7 +148,8 @@ private:
     double mCubeMin = 0.0, mCubeMax = 0.0;
     bool mCubeHasNaN = false;
     double mValueL1 = -1.0;                     // cellValueBounds' L (0: none; < 0: not yet)
-    alignas(32) double mCube[S * S * S];        // [x][y][z], z fastest (the leaf buffer's order)
+    bool mVectorized = cpuHasAvx2Fma();
+    alignas(32) double mCube[S * S * kRow];     // [x][y][z], z fastest (the leaf buffer's order)
 };
 
 extern template class ProbeT<2>;

@@ -432,3 +432,151 @@ TEST(Probe, RejectsUnusableSetups) {
         openvdb::BBoxd(openvdb::Vec3d(0), openvdb::Vec3d(8)), 0.5, 1.0, 1.0));
     EXPECT_THROW(Probe(*persp, FilterSet::fromSpec("bspline3")), ConfigError);
 }
+
+namespace {
+
+/// A grid whose footprints meet every kind of tree content: dense leaves with random values,
+/// leaves with inactive voxels, an active and an inactive tile the size of a leaf, and the
+/// background; leaves at negative coordinates too.
+openvdb::FloatGrid::Ptr mixedContentGrid() {
+    openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(-0.75f);
+    grid->setTransform(makeTransform(Eigen::Vector3d(0.1, 0.12, 0.15).asDiagonal(),
+                                     Eigen::Vector3d(0.3, -0.2, 0.1)));
+    openvdb::FloatGrid::Accessor acc = grid->getAccessor();
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> value(-2.0f, 2.0f);
+    std::uniform_int_distribution<int> coin(0, 9);
+    for (int x = -8; x < 16; ++x) {
+        for (int y = -8; y < 16; ++y) {
+            for (int z = -8; z < 8; ++z) {
+                if (x >= 8 && y >= 8) continue;  // leave this corner to tiles / background
+                acc.setValue(openvdb::Coord(x, y, z), value(rng));
+                if (x < 0 && coin(rng) == 0) acc.setValueOff(openvdb::Coord(x, y, z));
+            }
+        }
+    }
+    grid->tree().addTile(1, openvdb::Coord(8, 8, -8), 1.25f, true);   // active, leaf-sized
+    grid->tree().addTile(1, openvdb::Coord(8, 8, 0), -0.5f, false);   // inactive
+    return grid;
+}
+
+/// The textbook convolution the probe must equal: sum over the footprint of
+/// w(x) w(y) w(z) f(ijk) with one accessor lookup per voxel, in index space.
+struct NaiveSample {
+    double d[10];  // f, fx, fy, fz, fxx, fxy, fxz, fyy, fyz, fzz
+    bool allActive;
+};
+NaiveSample naiveProbe(const openvdb::FloatGrid& grid, const FilterSet& fs,
+                       const Eigen::Vector3d& x) {
+    const int S = fs.support();
+    const Kernel1D* k[3] = {&fs.value, &fs.d1, &fs.d2};
+    std::vector<double> w[3][3];  // [order][axis]
+    int i0[3];
+    for (int a = 0; a < 3; ++a) {
+        i0[a] = static_cast<int>(std::floor(x[a]));
+        for (int o = 0; o < 3; ++o) {
+            w[o][a].resize(S);
+            k[o]->weightsPadded(S, x[a] - i0[a], w[o][a].data());
+        }
+    }
+    const int orders[10][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {2, 0, 0},
+                               {1, 1, 0}, {1, 0, 1}, {0, 2, 0}, {0, 1, 1}, {0, 0, 2}};
+    NaiveSample out{};
+    out.allActive = true;
+    openvdb::FloatGrid::ConstAccessor acc = grid.getConstAccessor();
+    for (int a = 0; a < S; ++a) {
+        for (int b = 0; b < S; ++b) {
+            for (int c = 0; c < S; ++c) {
+                const openvdb::Coord ijk(i0[0] - S / 2 + 1 + a, i0[1] - S / 2 + 1 + b,
+                                         i0[2] - S / 2 + 1 + c);
+                const double f = acc.getValue(ijk);
+                out.allActive &= acc.isValueOn(ijk);
+                for (int m = 0; m < 10; ++m) {
+                    out.d[m] += w[orders[m][0]][0][a] * w[orders[m][1]][1][b] *
+                                w[orders[m][2]][2][c] * f;
+                }
+            }
+        }
+    }
+    return out;
+}
+
+}  // namespace
+
+/// The fetch (leaf rows split at leaf boundaries, tiles and background read like leaves, the
+/// active mask read byte-wise) and both contractions against the textbook sum, for every
+/// support: value, gradient, Hessian and the band flag, at random points of mixed content.
+TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
+    const openvdb::FloatGrid::Ptr grid = mixedContentGrid();
+    const Eigen::Matrix3d J =
+        Eigen::Vector3d(1 / 0.1, 1 / 0.12, 1 / 0.15).asDiagonal();  // d(index)/d(world)
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> u(-10.0, 18.0);
+    for (const char* spec : {"bspline3", "catmull-rom", "c4hexic", "moller8"}) {
+        SCOPED_TRACE(spec);
+        const FilterSet fs = FilterSet::fromSpec(spec);
+        Probe probe(*grid, fs);
+        for (bool vectorized : {false, true}) {
+            probe.visit([&](auto& p) { p.setVectorized(vectorized); });
+            int mixed = 0;
+            for (int i = 0; i < 600; ++i) {
+                const Eigen::Vector3d xi(u(rng), u(rng), 0.5 * u(rng) - 4.0);
+                const NaiveSample ref = naiveProbe(*grid, fs, xi);
+                const Sample s = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Hessian); });
+                const Sample v = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Value); });
+                const Sample g = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Gradient); });
+                const double tol = 1e-12 * 64;  // |f| <= 2, weights O(1): round-off only
+                EXPECT_NEAR(s.value, ref.d[0], tol);
+                EXPECT_NEAR(v.value, ref.d[0], tol);
+                EXPECT_NEAR(g.value, ref.d[0], tol);
+                for (int a = 0; a < 3; ++a) {
+                    EXPECT_NEAR(s.gradient[a], J(a, a) * ref.d[1 + a], tol * 10);
+                    EXPECT_NEAR(g.gradient[a], J(a, a) * ref.d[1 + a], tol * 10);
+                }
+                const double H[3][3] = {{ref.d[4], ref.d[5], ref.d[6]},
+                                        {ref.d[5], ref.d[7], ref.d[8]},
+                                        {ref.d[6], ref.d[8], ref.d[9]}};
+                for (int a = 0; a < 3; ++a) {
+                    for (int b = 0; b < 3; ++b) {
+                        EXPECT_NEAR(s.hessian(a, b), J(a, a) * J(b, b) * H[a][b], tol * 100);
+                    }
+                }
+                EXPECT_EQ((s.flags & kOutsideBand) != 0, !ref.allActive) << xi.transpose();
+                mixed += !ref.allActive;
+            }
+            // the points reached tiles, background and inactive voxels, and active content
+            EXPECT_GT(mixed, 30);
+            EXPECT_LT(mixed, 600 - 30);
+        }
+    }
+}
+
+/// The AVX2 contraction is the scalar one up to round-off, on an anisotropic rotated grid.
+TEST(Probe, VectorizedAndScalarContractionsAgree) {
+    if (!ProbeT<4>::cpuHasAvx2Fma()) GTEST_SKIP() << "this CPU has no AVX2 + FMA";
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, -1, 2).normalized()).toRotationMatrix();
+    const openvdb::FloatGrid::Ptr grid = sampleField(
+        MarschnerLobb(), *makeTransform(R * Eigen::Vector3d(0.05, 0.05, 0.07).asDiagonal(),
+                                       Eigen::Vector3d::Zero()),
+        openvdb::CoordBBox(openvdb::Coord(-24), openvdb::Coord(24)));
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-0.7, 0.7);
+    for (const std::string& spec : namedFilterSets()) {
+        SCOPED_TRACE(spec);
+        Probe a(*grid, FilterSet::fromSpec(spec)), b(*grid, FilterSet::fromSpec(spec));
+        a.visit([](auto& p) { p.setVectorized(false); });
+        b.visit([](auto& p) { p.setVectorized(true); });
+        EXPECT_TRUE(b.visit([](auto& p) { return p.vectorized() || p.support() <= 2; }));
+        for (int i = 0; i < 300; ++i) {
+            const Eigen::Vector3d x(u(rng), u(rng), u(rng));
+            const Sample sa = a.visit([&](auto& p) { return p.atWorld(x, Need::Hessian); });
+            const Sample sb = b.visit([&](auto& p) { return p.atWorld(x, Need::Hessian); });
+            const double gs = std::max(1.0, sa.gradient.norm()), hs = std::max(1.0, sa.hessian.norm());
+            EXPECT_NEAR(sa.value, sb.value, 1e-12);
+            EXPECT_LT((sa.gradient - sb.gradient).norm(), 1e-12 * gs);
+            EXPECT_LT((sa.hessian - sb.hessian).norm(), 1e-12 * hs);
+            EXPECT_EQ(sa.flags, sb.flags);
+        }
+    }
+}
