@@ -209,14 +209,23 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
     }
     if (set.maxNeed() != Need::Hessian || !sample.hessian.allFinite()) return out;
     const Eigen::Matrix3d& H = sample.hessian;
+    const Eigen::Vector3d h = H * n;  // H n, shared by the flowline and geometry-tensor terms
+    const double nHn = n.dot(h);
     if (set.contains(Measure::Flowline)) {
-        const Eigen::Vector3d Hn = H * n;
-        const Eigen::Vector3d PHn = Hn - n * n.dot(Hn);  // P H n
+        const Eigen::Vector3d PHn = h - n * nHn;  // P H n
         v[componentOffset(Measure::Flowline)] = PHn.norm() / gradMag;  // Sec. 7
     }
     if (!set.contains(Measure::GeometryTensor)) return out;
-    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - n * n.transpose();
-    const Eigen::Matrix3d G = (s / gradMag) * (P * H * P);  // G = s P H P/|g|
+    // G = s P H P/|g| with P = I - n n^T, expanded: P H P = H - n h^T - h n^T + (n.h) n n^T
+    // (36 multiply-adds instead of two 3x3 products, and exactly symmetric).
+    const double q = s / gradMag;
+    Eigen::Matrix3d G;
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) {
+            G(i, j) = q * (H(i, j) - n[i] * h[j] - h[i] * n[j] + nHn * n[i] * n[j]);
+            G(j, i) = G(i, j);
+        }
+    }
     putSym(v + componentOffset(Measure::GeometryTensor), G);
     const double T = G.trace();
     const double F2 = G.squaredNorm();

@@ -33,6 +33,7 @@
 #endif
 
 #include "curvature/util/error.h"
+#include "curvature/util/math.h"
 
 namespace curvflow::curvature {
 
@@ -144,14 +145,9 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
 }
 
 template <int S>
-const typename ProbeT<S>::LeafSlot& ProbeT<S>::leafSlot(const openvdb::Coord& ijk) {
+void ProbeT<S>::fillSlot(LeafSlot& slot, const openvdb::Coord& origin) {
     using LeafT = openvdb::FloatTree::LeafNodeType;
-    const openvdb::Coord origin = ijk & ~(LeafT::DIM - 1);
-    // a footprint's (at most 2 x 2 x 2) leaves differ in the parity of their leaf indices
-    const int k = ((origin[0] >> LeafT::LOG2DIM) & 1) | (((origin[1] >> LeafT::LOG2DIM) & 1) << 1) |
-                  (((origin[2] >> LeafT::LOG2DIM) & 1) << 2);
-    LeafSlot& slot = mLeafSlots[k];
-    if (slot.valid && slot.origin == origin) return slot;
+    static_assert(LeafT::LOG2DIM == 3, "leafSlot assumes 8^3 leaves");
     slot.valid = true;
     slot.origin = origin;
     if (const LeafT* leaf = mAccessor.probeConstLeaf(origin)) {
@@ -171,7 +167,6 @@ const typename ProbeT<S>::LeafSlot& ProbeT<S>::leafSlot(const openvdb::Coord& ij
         slot.tileActive = on ? 0xFF : 0x00;
         slot.dense = on;
     }
-    return slot;
 }
 
 template <int S>
@@ -495,9 +490,8 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     int i0[3];
     double t[3];
     for (int a = 0; a < 3; ++a) {
-        const double f = std::floor(xIndex[a]);
-        i0[a] = static_cast<int>(f);
-        t[a] = xIndex[a] - f;
+        i0[a] = static_cast<int>(floorToInt(xIndex[a]));
+        t[a] = xIndex[a] - i0[a];  // exact: i0 = floor(x)
     }
     const openvdb::Coord lo(i0[0] - S / 2 + 1, i0[1] - S / 2 + 1, i0[2] - S / 2 + 1);
     if (lo != mCachedLo) fetch(lo);

@@ -126,7 +126,16 @@ private:
         std::uint8_t tileActive = 0;
     };
     /// Cached by leaf-index parity: the up to 8 leaves of one footprint never collide.
-    const LeafSlot& leafSlot(const openvdb::Coord& ijk);
+    /// `origin` must be leaf-aligned. The hit is inline; a miss calls fillSlot.
+    const LeafSlot& leafSlot(const openvdb::Coord& origin) {
+        const int k = ((origin[0] >> 3) & 1) | (((origin[1] >> 3) & 1) << 1) |
+                      (((origin[2] >> 3) & 1) << 2);
+        LeafSlot& slot = mLeafSlots[k];
+        if (slot.valid && slot.origin == origin) return slot;
+        fillSlot(slot, origin);
+        return slot;
+    }
+    void fillSlot(LeafSlot& slot, const openvdb::Coord& origin);
     LeafSlot mLeafSlots[8];
     /// Copy the footprint's S x S z-rows, NZ of each from the first leaf along z and S - NZ
     /// from the next; @return whether every voxel copied is active.

@@ -1,10 +1,146 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "curvature/probe_batch.h"
 
+#include "curvature/util/error.h"
+#include "curvature/util/math.h"
+
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+
 namespace curvflow::curvature {
+
+namespace {
+
+/// The 21 low bits of x spread to every third bit (bit i -> bit 3 i).
+std::uint64_t spreadBits(std::uint64_t x) {
+    x &= 0x1fffffu;
+    x = (x | x << 32) & 0x1f00000000ffffULL;
+    x = (x | x << 16) & 0x1f0000ff0000ffULL;
+    x = (x | x << 8) & 0x100f00f00f00f00fULL;
+    x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+    x = (x | x << 2) & 0x1249249249249249ULL;
+    return x;
+}
+
+}  // namespace
+
+LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                            const Eigen::Vector3d* pointsWorld, std::size_t count) {
+    CF_CHECK(ConfigError, count < std::numeric_limits<std::uint32_t>::max(),
+             "localityOrder: at most 2^32 - 1 points, got ", count);
+    constexpr double kFar = 1e9;
+    // Keys of at most 3 x 10 bits (wider extents are ordered by blocks of 2^k cells) and a
+    // 'far' bit above them, packed with the point's index: key << 32 | index, one array.
+    constexpr int kAxisBits = 10;
+    constexpr std::uint64_t kFarKey = std::uint64_t(1) << 30;
+    auto cellOf = [&](std::size_t i, std::int64_t c[3]) {
+        const Eigen::Vector3d x = J * pointsWorld[i] + offset;
+        if (!(std::abs(x[0]) < kFar && std::abs(x[1]) < kFar && std::abs(x[2]) < kFar)) return false;
+        for (int a = 0; a < 3; ++a) c[a] = floorToInt(x[a]);
+        return true;
+    };
+    // Fixed chunks (not TBB's adaptive ranges): the radix passes need the same split for
+    // their histogram and their scatter, and the result must not depend on the thread count.
+    const std::size_t nChunks = std::max<std::size_t>(1, std::min<std::size_t>(64, count / 8192));
+    auto chunkBegin = [&](std::size_t c) { return count * c / nChunks; };
+    auto forChunks = [&](auto&& f) {
+        tbb::parallel_for(std::size_t(0), nChunks, [&](std::size_t c) { f(c, chunkBegin(c), chunkBegin(c + 1)); });
+    };
+    struct Box {
+        std::int64_t lo[3], hi[3];
+        bool anyFar = false;
+    };
+    std::vector<Box> boxes(nChunks);
+    forChunks([&](std::size_t ci, std::size_t b, std::size_t e) {
+        Box box;
+        for (int a = 0; a < 3; ++a) {
+            box.lo[a] = std::numeric_limits<std::int64_t>::max();
+            box.hi[a] = std::numeric_limits<std::int64_t>::min();
+        }
+        for (std::size_t i = b; i < e; ++i) {
+            std::int64_t c[3];
+            if (!cellOf(i, c)) {
+                box.anyFar = true;
+                continue;
+            }
+            for (int a = 0; a < 3; ++a) {
+                box.lo[a] = std::min(box.lo[a], c[a]);
+                box.hi[a] = std::max(box.hi[a], c[a]);
+            }
+        }
+        boxes[ci] = box;
+    });
+    std::int64_t lo[3], hi[3];
+    bool anyFar = false;
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::numeric_limits<std::int64_t>::max();
+        hi[a] = std::numeric_limits<std::int64_t>::min();
+    }
+    for (const Box& box : boxes) {
+        anyFar |= box.anyFar;
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], box.lo[a]);
+            hi[a] = std::max(hi[a], box.hi[a]);
+        }
+    }
+    int bits = 0;  // per axis, from a leaf-aligned origin
+    for (int a = 0; a < 3; ++a) {
+        if (hi[a] < lo[a]) continue;  // every point far
+        lo[a] &= ~std::int64_t(7);
+        const std::uint64_t extent = static_cast<std::uint64_t>(hi[a] - lo[a]);
+        int b = 0;
+        while ((extent >> b) != 0) ++b;
+        bits = std::max(bits, b);
+    }
+    const int drop = std::max(0, bits - kAxisBits);  // coarsen cells to 2^drop-blocks
+    bits -= drop;
+    BigBuffer<std::uint64_t> kv(count), tmp(count);
+    forChunks([&](std::size_t, std::size_t b, std::size_t e) {
+        for (std::size_t i = b; i < e; ++i) {
+            std::int64_t c[3];
+            std::uint64_t k = kFarKey;
+            if (cellOf(i, c)) {
+                k = 0;
+                for (int a = 0; a < 3; ++a) {
+                    k |= spreadBits(static_cast<std::uint64_t>(c[a] - lo[a]) >> drop) << a;
+                }
+            }
+            kv[i] = k << 32 | i;
+        }
+    });
+    // LSD radix sort on the key half, 11-bit digits; stable (equal keys keep their order):
+    // chunk c's share of bucket d goes after chunks 0 .. c-1's.
+    constexpr int kDigit = 11;
+    constexpr std::size_t kBuckets = std::size_t(1) << kDigit;
+    const int keyBits = anyFar ? 31 : 3 * bits;
+    std::vector<std::size_t> hist(nChunks * kBuckets);
+    for (int shift = 32; shift < 32 + keyBits; shift += kDigit) {
+        forChunks([&](std::size_t c, std::size_t b, std::size_t e) {
+            std::size_t* h = hist.data() + c * kBuckets;
+            std::fill(h, h + kBuckets, std::size_t(0));
+            for (std::size_t i = b; i < e; ++i) ++h[(kv[i] >> shift) & (kBuckets - 1)];
+        });
+        std::size_t sum = 0;
+        for (std::size_t d = 0; d < kBuckets; ++d) {
+            for (std::size_t c = 0; c < nChunks; ++c) {
+                const std::size_t n = hist[c * kBuckets + d];
+                hist[c * kBuckets + d] = sum;
+                sum += n;
+            }
+        }
+        forChunks([&](std::size_t c, std::size_t b, std::size_t e) {
+            std::size_t* h = hist.data() + c * kBuckets;
+            for (std::size_t i = b; i < e; ++i) tmp[h[(kv[i] >> shift) & (kBuckets - 1)]++] = kv[i];
+        });
+        kv.swap(tmp);
+    }
+    return LocalityOrder(std::move(kv));
+}
 
 int tableColumns(const MeasureSet& set) {
     int c = 1;
@@ -24,8 +160,17 @@ std::vector<std::string> tableColumnNames(const MeasureSet& set) {
 void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, const MeasureSet& set,
                   Inside inside, const Eigen::Vector3d* pointsWorld, std::size_t count,
                   double* table, const Eigen::Vector3d& view, const EvaluateOptions& options,
-                  std::size_t grain) {
-    { Probe check(grid, filters); }  // throw here, on the calling thread, if unusable
+                  std::size_t grain, bool sortForLocality) {
+    LocalityOrder order;
+    {
+        Probe check(grid, filters);  // throw here, on the calling thread, if unusable
+        if (sortForLocality && count >= kLocalitySortMin) {
+            check.visit([&](auto& p) {
+                order = localityOrder(p.indexFromWorldJacobian(), p.indexFromWorld(Eigen::Vector3d::Zero()),
+                                      pointsWorld, count);
+            });
+        }
+    }
     const Need need = set.maxNeed();
     const std::size_t columns = static_cast<std::size_t>(tableColumns(set));
     const std::vector<Measure>& asked = set.askedList();
@@ -34,13 +179,25 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
         Probe probe(grid, filters);
         probe.visit([&](auto& p) {
             p.setGradientThreshold(options.gradientThreshold);
-            for (std::size_t i = r.begin(); i != r.end(); ++i) {
+            for (std::size_t k = r.begin(); k != r.end(); ++k) {
+                std::size_t i = k;
+                if (!order.empty()) {
+                    // in locality order the point and its row are random accesses: fetch
+                    // them a few probes ahead so their cache misses do not stall the probe
+                    constexpr std::size_t kAhead = 8;
+                    if (k + kAhead < r.end()) {
+                        const std::size_t j = order[k + kAhead];
+                        __builtin_prefetch(pointsWorld + j);
+                        __builtin_prefetch(table + j * columns, 1);
+                    }
+                    i = order[k];
+                }
                 const MeasureValues v = evaluate(p.atWorld(pointsWorld[i], need), set, inside, view,
                                                  options);
                 double* row = table + i * columns;
                 for (Measure m : asked) {
                     const double* c = v.components(m);
-                    for (int k = 0, n = componentCount(m); k < n; ++k) *row++ = c[k];
+                    for (int c2 = 0, n = componentCount(m); c2 < n; ++c2) *row++ = c[c2];
                 }
                 *row = static_cast<double>(v.flags);
             }

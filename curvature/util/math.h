@@ -1,8 +1,10 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file curvature/util/math.h
 /// @brief Small exact-enough combinatorics shared by the kernel analysis and the filter-design
-/// solver (both expand polynomials in shifted local coordinates).
+/// solver (both expand polynomials in shifted local coordinates), and an inlined floor.
 #pragma once
+
+#include <cstdint>
 
 namespace curvflow {
 
@@ -18,6 +20,14 @@ inline double factorial(int n) {
     double f = 1.0;
     for (int i = 2; i <= n; ++i) f *= i;
     return f;
+}
+
+/// @brief floor(x) as an integer, for |x| < 2^62: exact, and inlined. (The portable x86-64
+/// build has no SSE4.1 round instruction, so std::floor is a library call; the probe takes
+/// three per sample.)
+inline std::int64_t floorToInt(double x) {
+    const std::int64_t t = static_cast<std::int64_t>(x);  // truncates toward zero
+    return t - static_cast<std::int64_t>(x < static_cast<double>(t));
 }
 
 }  // namespace curvflow

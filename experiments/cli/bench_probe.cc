@@ -208,33 +208,40 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
         });
 
         const double ghz = cpuGHz();
-        std::string csv = "volume,set,support,multiply_adds,threads,ns_per_probe,teem_ns_per_probe,"
-                          "speedup_per_thread,madds_per_ns\n";
-        std::printf("%-14s %-14s %2s %6s | %9s %9s | %9s | %7s %7s\n", "volume", "set", "S",
-                    "madds", "ns 1 thr", "ns 2 thr", "teem ns", "x teem", "x(2thr)");
+        std::string csv = "volume,set,support,multiply_adds,order,threads,ns_per_probe,"
+                          "teem_ns_per_probe,speedup_per_thread,madds_per_ns\n";
+        // columns: points as given / in measureTable's locality order, 1 and 2 threads;
+        // x = Teem ns over curvflow ns per thread
+        std::printf("%-20s %-13s %s %5s | %7s %7s %7s %7s | %7s | %5s %5s %5s %5s\n", "volume",
+                    "set", "S", "madds", "given1", "given2", "local1", "local2", "teem",
+                    "xg1", "xg2", "xl1", "xl2");
         nlohmann::json rows = nlohmann::json::array();
         for (const Volume& vol : volumes) {
             for (const std::string& setName : sets) {
                 const FilterSet fs = FilterSet::fromSpec(setName);
                 const bool pureScale = true;  // boxTransform: diagonal
                 const long madds = multiplyAdds(fs, pureScale);
-                double ns[2] = {0, 0};
+                // [order][threads - 1]; order 0: as given, 1: measureTable's locality sort
+                double ns[2][2] = {{0, 0}, {0, 0}};
                 std::vector<double> table(static_cast<std::size_t>(tableColumns(measures)) *
                                           vol.points.size());
-                for (int t = 0; t < 2; ++t) {
-                    const int threads = t + 1;
-                    tbb::task_arena arena(threads);
-                    double best = 1e300;
-                    for (int r = 0; r <= opt->repeats; ++r) {  // r = 0 warms caches and pages
-                        WallTimer timer;
-                        arena.execute([&] {
-                            measureTable(*vol.grid, fs, measures, Inside::Higher, vol.points.data(),
-                                         vol.points.size(), table.data());
-                        });
-                        if (r > 0) best = std::min(best, timer.seconds());
+                for (int sorted = 0; sorted < 2; ++sorted) {
+                    for (int t = 0; t < 2; ++t) {
+                        const int threads = t + 1;
+                        tbb::task_arena arena(threads);
+                        double best = 1e300;
+                        for (int r = 0; r <= opt->repeats; ++r) {  // r = 0 warms caches and pages
+                            WallTimer timer;
+                            arena.execute([&] {
+                                measureTable(*vol.grid, fs, measures, Inside::Higher,
+                                             vol.points.data(), vol.points.size(), table.data(),
+                                             Eigen::Vector3d(0, 0, 1), {}, 4096, sorted == 1);
+                            });
+                            if (r > 0) best = std::min(best, timer.seconds());
+                        }
+                        ns[sorted][t] = 1e9 * best / vol.points.size();
+                        manifest.addPhaseSeconds("curvflow_probe", best * opt->repeats);
                     }
-                    ns[t] = 1e9 * best / vol.points.size();
-                    manifest.addPhaseSeconds("curvflow_probe", best * opt->repeats);
                 }
                 // Teem: N points minus 1 point (process start, volume load, kernel setup)
                 double teemNs = -1;
@@ -265,19 +272,24 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                         manifest.addPhaseSeconds("teem_gprobe", bestN > 0 ? bestN + best1 : 0);
                     }
                 }
-                const double speedup = teemNs > 0 ? teemNs / ns[0] : 0.0;
-                const double speedup2 = teemNs > 0 ? teemNs / (2.0 * ns[1]) : 0.0;
-                std::printf("%-14s %-14s %2d %6ld | %9.1f %9.1f | %9.1f | %7.2f %7.2f\n",
-                            vol.name.c_str(), setName.c_str(), fs.support(), madds, ns[0], ns[1],
-                            teemNs, speedup, speedup2);
+                auto ratio = [&](int sorted, int t) {
+                    return teemNs > 0 ? teemNs / ((t + 1) * ns[sorted][t]) : 0.0;
+                };
+                std::printf("%-20s %-13s %d %5ld | %7.1f %7.1f %7.1f %7.1f | %7.1f | %5.2f %5.2f "
+                            "%5.2f %5.2f\n",
+                            vol.name.c_str(), setName.c_str(), fs.support(), madds, ns[0][0],
+                            ns[0][1], ns[1][0], ns[1][1], teemNs, ratio(0, 0), ratio(0, 1),
+                            ratio(1, 0), ratio(1, 1));
                 std::fflush(stdout);
-                for (int t = 0; t < 2; ++t) {
-                    char line[512];
-                    std::snprintf(line, sizeof line, "%s,%s,%d,%ld,%d,%.2f,%.2f,%.3f,%.3f\n",
-                                  vol.name.c_str(), setName.c_str(), fs.support(), madds, t + 1,
-                                  ns[t], teemNs, teemNs > 0 ? teemNs / ((t + 1) * ns[t]) : 0.0,
-                                  madds / ((t + 1) * ns[t]));
-                    csv += line;
+                for (int sorted = 0; sorted < 2; ++sorted) {
+                    for (int t = 0; t < 2; ++t) {
+                        char line[512];
+                        std::snprintf(line, sizeof line, "%s,%s,%d,%ld,%s,%d,%.2f,%.2f,%.3f,%.3f\n",
+                                      vol.name.c_str(), setName.c_str(), fs.support(), madds,
+                                      sorted ? "locality" : "given", t + 1, ns[sorted][t], teemNs,
+                                      ratio(sorted, t), madds / ((t + 1) * ns[sorted][t]));
+                        csv += line;
+                    }
                 }
                 rows.push_back({{"volume", vol.name},
                                 {"set", setName},
@@ -285,12 +297,16 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                                 {"teem_kernels", teemSpec},
                                 {"support", fs.support()},
                                 {"multiply_adds_per_probe", madds},
-                                {"ns_per_probe_1_thread", ns[0]},
-                                {"ns_per_probe_2_threads", ns[1]},
+                                {"ns_per_probe_1_thread", ns[0][0]},
+                                {"ns_per_probe_2_threads", ns[0][1]},
+                                {"ns_per_probe_1_thread_locality_order", ns[1][0]},
+                                {"ns_per_probe_2_threads_locality_order", ns[1][1]},
                                 {"teem_ns_per_probe", teemNs},
-                                {"speedup_per_thread_1", speedup},
-                                {"speedup_per_thread_2", speedup2},
-                                {"multiply_adds_per_ns_1_thread", madds / ns[0]}});
+                                {"speedup_per_thread_1", ratio(0, 0)},
+                                {"speedup_per_thread_2", ratio(0, 1)},
+                                {"speedup_per_thread_1_locality_order", ratio(1, 0)},
+                                {"speedup_per_thread_2_locality_order", ratio(1, 1)},
+                                {"multiply_adds_per_ns_1_thread", madds / ns[0][0]}});
             }
         }
         writeFileAtomically(dir / "results.csv", csv);

@@ -1,0 +1,115 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file tests/curvature/test_probe_batch.cc
+/// @brief measureTable's locality order: a stable Morton-order permutation (checked against a
+/// bit-by-bit interleave), far points last, and the table it gives identical to the
+/// given-order table, bit for bit, on 1 and 2 threads.
+#include <gtest/gtest.h>
+
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+
+#include "curvature/fields.h"
+#include "curvature/kernel.h"
+#include "curvature/measure.h"
+#include "curvature/probe_batch.h"
+
+using namespace curvflow;
+using namespace curvflow::curvature;
+
+namespace {
+
+/// Morton code by the definition: bit b of axis a goes to bit 3 b + a.
+std::uint64_t mortonNaive(const std::int64_t c[3]) {
+    std::uint64_t k = 0;
+    for (int b = 0; b < 21; ++b) {
+        for (int a = 0; a < 3; ++a) k |= ((static_cast<std::uint64_t>(c[a]) >> b) & 1u) << (3 * b + a);
+    }
+    return k;
+}
+
+}  // namespace
+
+TEST(LocalityOrder, IsAStableMortonPermutationWithFarPointsLast) {
+    // an anisotropic map; points spread over 60-90 cells per axis, with repeats
+    const Eigen::Matrix3d J = Eigen::Vector3d(9.0, 11.0, 7.5).asDiagonal();
+    const Eigen::Vector3d offset(-3.2, 40.1, 5.0);
+    std::mt19937 rng(2);
+    std::uniform_real_distribution<double> u(-4.0, 4.0);
+    std::vector<Eigen::Vector3d> pts(20000);
+    for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    for (int i = 0; i < 500; ++i) pts[i * 7 + 3] = pts[i * 7];  // same cell, later index
+    pts[17] = Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0, 0);
+    pts[4242] = Eigen::Vector3d(1e12, 0, 0);
+    const LocalityOrder order = localityOrder(J, offset, pts.data(), pts.size());
+    ASSERT_EQ(order.size(), pts.size());
+    std::vector<int> seen(pts.size(), 0);
+    for (std::size_t k = 0; k < order.size(); ++k) ++seen[order[k]];
+    EXPECT_TRUE(std::all_of(seen.begin(), seen.end(), [](int s) { return s == 1; }));
+    // the two far points last, in their given order
+    EXPECT_EQ(order[order.size() - 2], 17u);
+    EXPECT_EQ(order[order.size() - 1], 4242u);
+    // cells relative to the leaf-aligned lower corner (the extent < 2^10: no coarsening)
+    std::int64_t lo[3] = {std::numeric_limits<std::int64_t>::max(),
+                          std::numeric_limits<std::int64_t>::max(),
+                          std::numeric_limits<std::int64_t>::max()};
+    auto cell = [&](std::size_t i, std::int64_t c[3]) {
+        const Eigen::Vector3d x = J * pts[i] + offset;
+        for (int a = 0; a < 3; ++a) c[a] = static_cast<std::int64_t>(std::floor(x[a]));
+    };
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+        if (i == 17 || i == 4242) continue;
+        std::int64_t c[3];
+        cell(i, c);
+        for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], c[a]);
+    }
+    for (std::int64_t& l : lo) l = static_cast<std::int64_t>(std::floor(l / 8.0)) * 8;
+    std::uint64_t prevKey = 0;
+    std::uint32_t prevIndex = 0;
+    int ties = 0;
+    for (std::size_t k = 0; k + 2 < order.size(); ++k) {
+        std::int64_t c[3];
+        cell(order[k], c);
+        for (int a = 0; a < 3; ++a) c[a] -= lo[a];
+        const std::uint64_t key = mortonNaive(c);
+        if (k > 0) {
+            ASSERT_LE(prevKey, key) << "at " << k;
+            if (key == prevKey) {
+                EXPECT_LT(prevIndex, order[k]);  // stable
+                ++ties;
+            }
+        }
+        prevKey = key;
+        prevIndex = order[k];
+    }
+    EXPECT_GE(ties, 500);
+}
+
+TEST(LocalityOrder, MeasureTableIsTheSameInEitherOrderOnAnyThreadCount) {
+    const openvdb::FloatGrid::Ptr grid =
+        sampleFieldOnBox(MarschnerLobb(), 41, Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1));
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<double> u(-0.95, 0.95);
+    std::vector<Eigen::Vector3d> pts(3 * kLocalitySortMin);
+    for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    pts[5] = Eigen::Vector3d(3.0, 0.0, 0.0);  // outside the volume: flagged either way
+    const MeasureSet set = MeasureSet::parse("value,gradient,k1,k2,flowline");
+    const std::size_t n = pts.size() * tableColumns(set);
+    std::vector<double> given(n), local(n), local2(n);
+    const FilterSet fs = FilterSet::fromSpec("bspline3");
+    measureTable(*grid, fs, set, Inside::Higher, pts.data(), pts.size(), given.data(),
+                 Eigen::Vector3d(0, 0, 1), {}, 1000, false);
+    measureTable(*grid, fs, set, Inside::Higher, pts.data(), pts.size(), local.data(),
+                 Eigen::Vector3d(0, 0, 1), {}, 1000, true);
+    tbb::task_arena(2).execute([&] {
+        measureTable(*grid, fs, set, Inside::Higher, pts.data(), pts.size(), local2.data(),
+                     Eigen::Vector3d(0, 0, 1), {}, 1000, true);
+    });
+    EXPECT_EQ(std::memcmp(given.data(), local.data(), n * sizeof(double)), 0);
+    EXPECT_EQ(std::memcmp(given.data(), local2.data(), n * sizeof(double)), 0);
+    EXPECT_NE(given[5 * tableColumns(set) + tableColumns(set) - 1], 0.0);  // point 5's flags
+}
