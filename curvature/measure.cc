@@ -193,7 +193,9 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
     if (set.maxNeed() == Need::Value) return out;
     if (set.contains(Measure::Gradient)) putVec(v + componentOffset(Measure::Gradient), sample.gradient);
     if (set.contains(Measure::Hessian)) putSym(v + componentOffset(Measure::Hessian), sample.hessian);
-    const double gradMag = sample.gradient.norm();
+    const Eigen::Vector3d& g = sample.gradient;
+    const double g2 = g.squaredNorm();
+    const double gradMag = std::sqrt(g2);
     if (set.contains(Measure::GradMag)) v[componentOffset(Measure::GradMag)] = gradMag;
     if (!set.contains(Measure::Normal)) return out;
     if (!(gradMag > options.gradientThreshold) || !std::isfinite(gradMag)) {
@@ -201,35 +203,54 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
         return out;
     }
     const double s = static_cast<double>(static_cast<int>(inside));
-    const Eigen::Vector3d n = (s / gradMag) * sample.gradient;  // n = s g/|g|
+    const double invMag = 1.0 / gradMag;
+    const Eigen::Vector3d n = (s * invMag) * g;  // n = s g/|g|
     putVec(v + componentOffset(Measure::Normal), n);
     if (set.contains(Measure::NdotV)) {
         const double vn = view.norm();
         v[componentOffset(Measure::NdotV)] = vn > 0.0 ? n.dot(view) / vn : 0.0;
     }
     if (set.maxNeed() != Need::Hessian || !sample.hessian.allFinite()) return out;
+    // Everything below is written with the unnormalised g and 1/|g|^2, so the two square
+    // roots (|g| and the curvature discriminant) are not chained: the evaluation is
+    // latency-bound, and this shortens its critical path by one sqrt and one division.
     const Eigen::Matrix3d& H = sample.hessian;
-    const Eigen::Vector3d h = H * n;  // H n, shared by the flowline and geometry-tensor terms
-    const double nHn = n.dot(h);
+    const double inv2 = 1.0 / g2;
+    const Eigen::Vector3d hg = H * g;  // H g, shared by the flowline and geometry-tensor terms
+    const double gHg = g.dot(hg) * inv2;
     if (set.contains(Measure::Flowline)) {
-        const Eigen::Vector3d PHn = h - n * nHn;  // P H n
-        v[componentOffset(Measure::Flowline)] = PHn.norm() / gradMag;  // Sec. 7
+        // |P H n| / |g| = |P H g| / |g|^2   (Sec. 7)
+        v[componentOffset(Measure::Flowline)] = (hg - g * gHg).norm() * inv2;
     }
     if (!set.contains(Measure::GeometryTensor)) return out;
-    // G = s P H P/|g| with P = I - n n^T, expanded: P H P = H - n h^T - h n^T + (n.h) n n^T
-    // (36 multiply-adds instead of two 3x3 products, and exactly symmetric).
-    const double q = s / gradMag;
-    Eigen::Matrix3d G;
+    // P H P with P = I - g g^T/|g|^2, expanded (exactly symmetric, 36 multiply-adds):
+    //   P H P = H - (g (Hg)^T + (Hg) g^T)/|g|^2 + (g.Hg/|g|^2) g g^T/|g|^2,
+    // and G = s P H P/|g|: trace and Frobenius norm of G follow from those of P H P.
+    Eigen::Matrix3d PHP;
     for (int i = 0; i < 3; ++i) {
         for (int j = i; j < 3; ++j) {
-            G(i, j) = q * (H(i, j) - n[i] * h[j] - h[i] * n[j] + nHn * n[i] * n[j]);
-            G(j, i) = G(i, j);
+            PHP(i, j) = H(i, j) - (g[i] * hg[j] + hg[i] * g[j] - gHg * g[i] * g[j]) * inv2;
+            PHP(j, i) = PHP(i, j);
         }
     }
+    const double trP = PHP.trace(), f2P = PHP.squaredNorm();
+    const double q = s * invMag;
+    const Eigen::Matrix3d G = q * PHP;
     putSym(v + componentOffset(Measure::GeometryTensor), G);
-    const double T = G.trace();
-    const double F2 = G.squaredNorm();
-    const double root = std::sqrt(std::max(0.0, 2.0 * F2 - T * T));
+    const double T = q * trP;
+    const double F2 = f2P * invMag * invMag;
+    // (k1 - k2)^2 = 2 |G|^2 - tr(G)^2 cancels catastrophically near umbilics (k1 = k2: a
+    // sphere gives |k1 - k2| ~ 1e-8 k from round-off). The same quantity as a sum of squares
+    // does not: with D = PHP - (tr/2) P (the traceless tangential part), 2 |D|^2 = that.
+    double d2 = 0.0;
+    const double half = 0.5 * trP;
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) {
+            const double D = PHP(i, j) - half * ((i == j ? 1.0 : 0.0) - g[i] * g[j] * inv2);
+            d2 += (i == j ? 1.0 : 2.0) * D * D;
+        }
+    }
+    const double root = std::sqrt(2.0 * d2) * invMag;
     const double k1 = 0.5 * (T + root), k2 = 0.5 * (T - root);
     v[componentOffset(Measure::K1)] = k1;
     v[componentOffset(Measure::K2)] = k2;

@@ -99,7 +99,13 @@ private:
 /// @brief Values of every measure, at fixed offsets (componentOffset). Measures not in the set
 /// stay 0. Plain data: no allocation.
 struct MeasureValues {
-    std::array<double, kMeasureComponents> v{};
+    /// All components 0 (the value of every measure not computed). Zeroed with Eigen's
+    /// unrolled vector stores: a plain `v{}` becomes a `rep stos`, whose start-up cost was
+    /// 6 % of a curvature probe (perf, bench probe).
+    MeasureValues() {
+        Eigen::Map<Eigen::Matrix<double, kMeasureComponents, 1>>(v.data()).setZero();
+    }
+    std::array<double, kMeasureComponents> v;
     std::uint32_t flags = kProbeOk;  ///< the probe's flags | kSmallGradient when |g| <= threshold
     double operator[](Measure m) const { return v[componentOffset(m)]; }
     double& operator[](Measure m) { return v[componentOffset(m)]; }

@@ -397,6 +397,28 @@ CF_AVX2 __m256d fold(const __m256d* t, const double* wz) {
     return p;
 }
 
+/// The KR weights of one kernel at the three axes' offsets t[0..2], by Horner in vectors:
+/// w[a][j] = sum_i c[i][j] t_a^i (the three axes interleaved for instruction-level overlap).
+template <int KR>
+__attribute__((target("avx2,fma"))) void weights3(const double (*c)[KR], int degree,
+                                                  const double* t, double (*w)[KR]) {
+    constexpr int NV = KR / 4;
+    __m256d acc[3][NV];
+    const __m256d tv[3] = {_mm256_set1_pd(t[0]), _mm256_set1_pd(t[1]), _mm256_set1_pd(t[2])};
+    for (int a = 0; a < 3; ++a) {
+        for (int v = 0; v < NV; ++v) acc[a][v] = _mm256_load_pd(c[degree] + 4 * v);
+    }
+    for (int i = degree - 1; i >= 0; --i) {
+        for (int v = 0; v < NV; ++v) {
+            const __m256d ci = _mm256_load_pd(c[i] + 4 * v);
+            for (int a = 0; a < 3; ++a) acc[a][v] = _mm256_fmadd_pd(acc[a][v], tv[a], ci);
+        }
+    }
+    for (int a = 0; a < 3; ++a) {
+        for (int v = 0; v < NV; ++v) _mm256_store_pd(w[a] + 4 * v, acc[a][v]);
+    }
+}
+
 /// Contraction x -> y -> z with the z-rows as NV vectors of 4 doubles: x and y weights are
 /// broadcast, so every step is a vertical FMA; only the 10 final z dot products reduce across
 /// a vector. Multiply-adds in vector instructions for S = 4, Hessian: 48 + 24 + 10.
@@ -500,8 +522,19 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     // per-axis weights: w[order][axis][j], z-rows padded with zero weights
     alignas(32) double w[3][3][kRow];
     const int maxOrder = static_cast<int>(need);
-    for (int o = 0; o <= maxOrder; ++o) {
-        for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
+    bool weightsDone = false;
+#if CF_PROBE_X86
+    if constexpr (kRow % 4 == 0) {
+        if (mVectorized) {
+            for (int o = 0; o <= maxOrder; ++o) simd::weights3<kRow>(mTable[o].c, mTable[o].degree, t, w[o]);
+            weightsDone = true;
+        }
+    }
+#endif
+    if (!weightsDone) {
+        for (int o = 0; o <= maxOrder; ++o) {
+            for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
+        }
     }
     double d[kDerivCount];
     if (mVectorized) {

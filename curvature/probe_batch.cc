@@ -53,8 +53,11 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
     };
     struct Box {
         std::int64_t lo[3], hi[3];
-        bool anyFar = false;
     };
+    // The box of the cells, from every 16th point: the key only needs an origin and a width,
+    // and a point outside them is clamped in (its place in the order is then approximate,
+    // which costs locality, never correctness). A full pass would cost ~7 ns per point.
+    constexpr std::size_t kStride = 16;
     std::vector<Box> boxes(nChunks);
     forChunks([&](std::size_t ci, std::size_t b, std::size_t e) {
         Box box;
@@ -62,12 +65,9 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
             box.lo[a] = std::numeric_limits<std::int64_t>::max();
             box.hi[a] = std::numeric_limits<std::int64_t>::min();
         }
-        for (std::size_t i = b; i < e; ++i) {
+        for (std::size_t i = (b + kStride - 1) / kStride * kStride; i < e; i += kStride) {
             std::int64_t c[3];
-            if (!cellOf(i, c)) {
-                box.anyFar = true;
-                continue;
-            }
+            if (!cellOf(i, c)) continue;
             for (int a = 0; a < 3; ++a) {
                 box.lo[a] = std::min(box.lo[a], c[a]);
                 box.hi[a] = std::max(box.hi[a], c[a]);
@@ -76,13 +76,11 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
         boxes[ci] = box;
     });
     std::int64_t lo[3], hi[3];
-    bool anyFar = false;
     for (int a = 0; a < 3; ++a) {
         lo[a] = std::numeric_limits<std::int64_t>::max();
         hi[a] = std::numeric_limits<std::int64_t>::min();
     }
     for (const Box& box : boxes) {
-        anyFar |= box.anyFar;
         for (int a = 0; a < 3; ++a) {
             lo[a] = std::min(lo[a], box.lo[a]);
             hi[a] = std::max(hi[a], box.hi[a]);
@@ -90,7 +88,7 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
     }
     int bits = 0;  // per axis, from a leaf-aligned origin
     for (int a = 0; a < 3; ++a) {
-        if (hi[a] < lo[a]) continue;  // every point far
+        if (hi[a] < lo[a]) lo[a] = hi[a] = 0;  // no sampled point inside: any origin
         lo[a] &= ~std::int64_t(7);
         const std::uint64_t extent = static_cast<std::uint64_t>(hi[a] - lo[a]);
         int b = 0;
@@ -99,20 +97,28 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
     }
     const int drop = std::max(0, bits - kAxisBits);  // coarsen cells to 2^drop-blocks
     bits -= drop;
+    const std::int64_t width = std::int64_t(1) << (bits + drop);
     BigBuffer<std::uint64_t> kv(count), tmp(count);
-    forChunks([&](std::size_t, std::size_t b, std::size_t e) {
+    std::vector<char> farIn(nChunks, 0);
+    forChunks([&](std::size_t ci, std::size_t b, std::size_t e) {
+        bool far = false;
         for (std::size_t i = b; i < e; ++i) {
             std::int64_t c[3];
             std::uint64_t k = kFarKey;
             if (cellOf(i, c)) {
                 k = 0;
                 for (int a = 0; a < 3; ++a) {
-                    k |= spreadBits(static_cast<std::uint64_t>(c[a] - lo[a]) >> drop) << a;
+                    const std::int64_t r = std::clamp<std::int64_t>(c[a] - lo[a], 0, width - 1);
+                    k |= spreadBits(static_cast<std::uint64_t>(r) >> drop) << a;
                 }
+            } else {
+                far = true;
             }
             kv[i] = k << 32 | i;
         }
+        farIn[ci] = far;
     });
+    const bool anyFar = std::find(farIn.begin(), farIn.end(), 1) != farIn.end();
     // LSD radix sort on the key half, 11-bit digits; stable (equal keys keep their order):
     // chunk c's share of bucket d goes after chunks 0 .. c-1's.
     constexpr int kDigit = 11;

@@ -56,7 +56,11 @@ private:
 /// index-space cells holding them, under index = J world + offset: a stable LSD radix sort
 /// on at most 3 x 10 key bits (wider extents are ordered by blocks of 2^k cells), O(count),
 /// no comparisons. Cells are interleaved from a leaf-aligned origin, so each 8^3 leaf's points
-/// are contiguous. Points that are not finite or absurdly far go last, in their given order.
+/// are contiguous. The origin and width come from the cells of every 16th point (points
+/// 0, 16, 32, ...): origin = their lowest cell rounded down to a multiple of 8, width = the
+/// next power of two above the extent; a cell outside is clamped into that box (its place
+/// in the order is then approximate). Points that are not finite or absurdly far go last,
+/// in their given order.
 /// @throw ConfigError for 2^32 or more points
 LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
                             const Eigen::Vector3d* pointsWorld, std::size_t count);

@@ -43,6 +43,8 @@ TEST(LocalityOrder, IsAStableMortonPermutationWithFarPointsLast) {
     std::vector<Eigen::Vector3d> pts(20000);
     for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), u(rng));
     for (int i = 0; i < 500; ++i) pts[i * 7 + 3] = pts[i * 7];  // same cell, later index
+    pts[1] = Eigen::Vector3d(6.5, 7.0, 5.0);     // beyond the sampled box: clamped in
+    pts[2] = Eigen::Vector3d(-6.0, -4.5, -9.0);
     pts[17] = Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0, 0);
     pts[4242] = Eigen::Vector3d(1e12, 0, 0);
     const LocalityOrder order = localityOrder(J, offset, pts.data(), pts.size());
@@ -53,28 +55,43 @@ TEST(LocalityOrder, IsAStableMortonPermutationWithFarPointsLast) {
     // the two far points last, in their given order
     EXPECT_EQ(order[order.size() - 2], 17u);
     EXPECT_EQ(order[order.size() - 1], 4242u);
-    // cells relative to the leaf-aligned lower corner (the extent < 2^10: no coarsening)
-    std::int64_t lo[3] = {std::numeric_limits<std::int64_t>::max(),
-                          std::numeric_limits<std::int64_t>::max(),
-                          std::numeric_limits<std::int64_t>::max()};
+    // cells relative to the documented origin: the leaf-aligned lowest cell of points
+    // 0, 16, 32, ...; width the next power of two above their extent; others clamped in
     auto cell = [&](std::size_t i, std::int64_t c[3]) {
         const Eigen::Vector3d x = J * pts[i] + offset;
         for (int a = 0; a < 3; ++a) c[a] = static_cast<std::int64_t>(std::floor(x[a]));
     };
-    for (std::size_t i = 0; i < pts.size(); ++i) {
-        if (i == 17 || i == 4242) continue;
+    std::int64_t lo[3] = {std::numeric_limits<std::int64_t>::max(),
+                          std::numeric_limits<std::int64_t>::max(),
+                          std::numeric_limits<std::int64_t>::max()};
+    std::int64_t hi[3] = {std::numeric_limits<std::int64_t>::min(),
+                          std::numeric_limits<std::int64_t>::min(),
+                          std::numeric_limits<std::int64_t>::min()};
+    for (std::size_t i = 0; i < pts.size(); i += 16) {
         std::int64_t c[3];
         cell(i, c);
-        for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], c[a]);
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], c[a]);
+            hi[a] = std::max(hi[a], c[a]);
+        }
     }
-    for (std::int64_t& l : lo) l = static_cast<std::int64_t>(std::floor(l / 8.0)) * 8;
+    std::int64_t width = 1;
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = static_cast<std::int64_t>(std::floor(lo[a] / 8.0)) * 8;
+        while (width <= hi[a] - lo[a]) width *= 2;
+    }
+    int clamped = 0;
     std::uint64_t prevKey = 0;
     std::uint32_t prevIndex = 0;
     int ties = 0;
     for (std::size_t k = 0; k + 2 < order.size(); ++k) {
         std::int64_t c[3];
         cell(order[k], c);
-        for (int a = 0; a < 3; ++a) c[a] -= lo[a];
+        for (int a = 0; a < 3; ++a) {
+            const std::int64_t r = std::clamp<std::int64_t>(c[a] - lo[a], 0, width - 1);
+            clamped += r != c[a] - lo[a];
+            c[a] = r;
+        }
         const std::uint64_t key = mortonNaive(c);
         if (k > 0) {
             ASSERT_LE(prevKey, key) << "at " << k;
@@ -87,6 +104,7 @@ TEST(LocalityOrder, IsAStableMortonPermutationWithFarPointsLast) {
         prevIndex = order[k];
     }
     EXPECT_GE(ties, 500);
+    EXPECT_GT(clamped, 0);  // the sampled box missed some cells: the clamp was exercised
 }
 
 TEST(LocalityOrder, MeasureTableIsTheSameInEitherOrderOnAnyThreadCount) {
