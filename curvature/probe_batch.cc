@@ -29,6 +29,28 @@ std::uint64_t spreadBits(std::uint64_t x) {
 
 }  // namespace
 
+bool alreadyCoherent(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                     const Eigen::Vector3d* pointsWorld, std::size_t count) {
+    if (count < 2) return true;
+    constexpr std::size_t kPairs = 1024;
+    const std::size_t pairs = std::min(kPairs, count - 1);
+    auto leafOf = [&](std::size_t i, std::int64_t c[3]) {
+        const Eigen::Vector3d x = J * pointsWorld[i] + offset;
+        for (int a = 0; a < 3; ++a) {
+            if (!(std::abs(x[a]) < 1e9)) return false;
+            c[a] = floorToInt(x[a]) >> 3;
+        }
+        return true;
+    };
+    std::size_t same = 0;
+    for (std::size_t p = 0; p < pairs; ++p) {
+        const std::size_t i = (count - 1) * p / pairs;
+        std::int64_t a[3], b[3];
+        if (leafOf(i, a) && leafOf(i + 1, b) && a[0] == b[0] && a[1] == b[1] && a[2] == b[2]) ++same;
+    }
+    return 2 * same >= pairs;
+}
+
 LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
                             const Eigen::Vector3d* pointsWorld, std::size_t count) {
     CF_CHECK(ConfigError, count < std::numeric_limits<std::uint32_t>::max(),
@@ -172,8 +194,11 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
         Probe check(grid, filters);  // throw here, on the calling thread, if unusable
         if (sortForLocality && count >= kLocalitySortMin) {
             check.visit([&](auto& p) {
-                order = localityOrder(p.indexFromWorldJacobian(), p.indexFromWorld(Eigen::Vector3d::Zero()),
-                                      pointsWorld, count);
+                const Eigen::Matrix3d& J = p.indexFromWorldJacobian();
+                const Eigen::Vector3d offset = p.indexFromWorld(Eigen::Vector3d::Zero());
+                if (!alreadyCoherent(J, offset, pointsWorld, count)) {
+                    order = localityOrder(J, offset, pointsWorld, count);
+                }
             });
         }
     }
@@ -185,27 +210,40 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
         Probe probe(grid, filters);
         probe.visit([&](auto& p) {
             p.setGradientThreshold(options.gradientThreshold);
-            for (std::size_t k = r.begin(); k != r.end(); ++k) {
-                std::size_t i = k;
-                if (!order.empty()) {
-                    // in locality order the point and its row are random accesses: fetch
-                    // them a few probes ahead so their cache misses do not stall the probe
-                    constexpr std::size_t kAhead = 8;
-                    if (k + kAhead < r.end()) {
-                        const std::size_t j = order[k + kAhead];
-                        __builtin_prefetch(pointsWorld + j);
-                        __builtin_prefetch(table + j * columns, 1);
+            // Probes in groups of kGroup, then their evaluations back to back: each
+            // evaluation is one long dependency chain (square roots, a division), and
+            // adjacent independent chains let the core overlap them.
+            constexpr std::size_t kGroup = 4;
+            Sample samples[kGroup];
+            std::size_t index[kGroup];
+            for (std::size_t k0 = r.begin(); k0 < r.end(); k0 += kGroup) {
+                const std::size_t n = std::min(kGroup, r.end() - k0);
+                for (std::size_t g = 0; g < n; ++g) {
+                    const std::size_t k = k0 + g;
+                    std::size_t i = k;
+                    if (!order.empty()) {
+                        // in locality order the point and its row are random accesses:
+                        // fetch them a few probes ahead so their misses do not stall
+                        constexpr std::size_t kAhead = 8;
+                        if (k + kAhead < r.end()) {
+                            const std::size_t j = order[k + kAhead];
+                            __builtin_prefetch(pointsWorld + j);
+                            __builtin_prefetch(table + j * columns, 1);
+                        }
+                        i = order[k];
                     }
-                    i = order[k];
+                    index[g] = i;
+                    samples[g] = p.atWorld(pointsWorld[i], need);
                 }
-                const MeasureValues v = evaluate(p.atWorld(pointsWorld[i], need), set, inside, view,
-                                                 options);
-                double* row = table + i * columns;
-                for (Measure m : asked) {
-                    const double* c = v.components(m);
-                    for (int c2 = 0, n = componentCount(m); c2 < n; ++c2) *row++ = c[c2];
+                for (std::size_t g = 0; g < n; ++g) {
+                    const MeasureValues v = evaluate(samples[g], set, inside, view, options);
+                    double* row = table + index[g] * columns;
+                    for (Measure m : asked) {
+                        const double* c = v.components(m);
+                        for (int c2 = 0, nc = componentCount(m); c2 < nc; ++c2) *row++ = c[c2];
+                    }
+                    *row = static_cast<double>(v.flags);
                 }
-                *row = static_cast<double>(v.flags);
             }
         });
     });

@@ -25,8 +25,9 @@ std::vector<std::string> tableColumnNames(const MeasureSet& set);
 
 /// @brief Probe and evaluate `count` world points (TBB, one probe per task of `grain` points);
 /// row i of `table` (tableColumns(set) doubles, caller-allocated) gets point i's values.
-/// With `sortForLocality` (the default) a batch of at least kLocalitySortMin points is probed in
-/// the Morton order of its index-space cells (localityOrder()), as a ray tracer sorts rays:
+/// With `sortForLocality` (the default) a batch of at least kLocalitySortMin points that is not
+/// alreadyCoherent() is probed in the Morton order of its index-space cells (localityOrder()),
+/// as a ray tracer sorts rays:
 /// points sharing a cell share one footprint fetch and neighbours share leaves and cache
 /// lines. The table is the same either way, bit for bit; only the time differs.
 /// @throw ConfigError as Probe's constructor (before any work)
@@ -51,6 +52,13 @@ public:
 private:
     BigBuffer<std::uint64_t> mKeyed;  // sorted key << 32 | index
 };
+
+/// @brief Whether the points are already coherent, so that sorting them would cost more than
+/// it saves: at least half of up to 1024 evenly spread consecutive pairs lie in one 8^3
+/// block of cells (one leaf). Random points in any volume larger than a few leaves are not;
+/// points along rays, band voxels or a cell-sorted list are.
+bool alreadyCoherent(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                     const Eigen::Vector3d* pointsWorld, std::size_t count);
 
 /// @brief The permutation that visits world points in the Morton (Z-order) order of the
 /// index-space cells holding them, under index = J world + offset: a stable LSD radix sort

@@ -131,3 +131,21 @@ TEST(LocalityOrder, MeasureTableIsTheSameInEitherOrderOnAnyThreadCount) {
     EXPECT_EQ(std::memcmp(given.data(), local2.data(), n * sizeof(double)), 0);
     EXPECT_NE(given[5 * tableColumns(set) + tableColumns(set) - 1], 0.0);  // point 5's flags
 }
+
+TEST(LocalityOrder, RandomPointsAreNotCoherentSortedOnesAre) {
+    const Eigen::Matrix3d J = Eigen::Matrix3d::Identity() * 20.0;  // 0.05 world units a voxel
+    const Eigen::Vector3d offset = Eigen::Vector3d::Constant(20.0);
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::vector<Eigen::Vector3d> pts(50000);
+    for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    EXPECT_FALSE(alreadyCoherent(J, offset, pts.data(), pts.size()));
+    const LocalityOrder order = localityOrder(J, offset, pts.data(), pts.size());
+    std::vector<Eigen::Vector3d> sorted(pts.size());
+    for (std::size_t k = 0; k < pts.size(); ++k) sorted[k] = pts[order[k]];
+    EXPECT_TRUE(alreadyCoherent(J, offset, sorted.data(), sorted.size()));
+    // points along one ray (a renderer's samples): coherent
+    std::vector<Eigen::Vector3d> ray(5000);
+    for (std::size_t k = 0; k < ray.size(); ++k) ray[k] = Eigen::Vector3d(-0.9, 0.1, 0.2) + 3.6e-4 * k * Eigen::Vector3d(1, 0.2, 0.1);
+    EXPECT_TRUE(alreadyCoherent(J, offset, ray.data(), ray.size()));
+}
