@@ -93,7 +93,9 @@ TEST(Table, NonPositiveOverMatchesLookups) {
                 t.lookup(lo + (hi - lo) * k / 200, 0, &v);
                 allZero &= v <= 0.0;
             }
-            if (t.nonPositiveOver(0, lo, hi)) EXPECT_TRUE(allZero) << lo << " " << hi;
+            if (t.nonPositiveOver(0, lo, hi)) {
+                EXPECT_TRUE(allZero) << lo << " " << hi;
+            }
         }
     }
     // 2D: zero along the value axis for every u, or not
