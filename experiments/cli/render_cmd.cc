@@ -213,6 +213,9 @@ int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& 
     r["transfer"] = nlohmann::json::parse(s.transfer.toJson());
     r["camera"] = s.camera.describe();
     manifest.setStatus("ok");
+    // One manifest per image, so renders sharing a folder keep theirs
+    // (<stem>.manifest.json), and manifest.json as the folder's latest render.
+    manifest.write(dir, out.stem().string() + ".manifest.json");
     manifest.write(dir);
     if (!global.quiet) {
         std::fprintf(stderr, "render: %dx%d %s in %.3f s, %llu samples (%.1f M/s), %llu hits, "
@@ -267,7 +270,8 @@ Command addRenderCommand(CLI::App& parent, const GlobalOptions& global) {
                     "length the transfer-function opacities are defined for (voxels)");
     app->add_option("--opacity-cutoff", o->opacityCutoff, "early ray termination (volume mode)");
     app->add_option("--tile-size", o->tileSize, "pixels per tile edge");
-    app->add_option("--out", o->out, "output EXR (manifest.json is written beside it)");
+    app->add_option("--out", o->out,
+                    "output EXR (<stem>.manifest.json and manifest.json are written beside it)");
     app->add_option("--png", o->png, "8-bit sRGB PNG preview");
     app->add_option("--pixel", o->pixel, "print the per-sample trace of pixel X,Y");
     return {app, [o, app, &global]() -> int { return runRender(*o, *app, global); }};

@@ -122,10 +122,12 @@ void Manifest::setStatus(const std::string& status, const std::string& reason) {
     if (!reason.empty()) mJson["status_reason"] = reason;
 }
 
-void Manifest::write(const fs::path& dir) {
+void Manifest::write(const fs::path& dir) { write(dir, "manifest.json"); }
+
+void Manifest::write(const fs::path& dir, const std::string& name) {
     mJson["finished"] = isoTimestamp();
     mJson["wall_seconds"] = mTotal.seconds();
-    writeFileAtomically(dir / "manifest.json", mJson.dump(2) + "\n");
+    writeFileAtomically(dir / name, mJson.dump(2) + "\n");
 }
 
 // ---- TerminalProgress ----

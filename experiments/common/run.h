@@ -65,6 +65,8 @@ public:
     /// @brief Write `dir/manifest.json` atomically (adds end time and total wall time).
     /// @throw IoError
     void write(const std::filesystem::path& dir);
+    /// @brief The same, to `dir/name` (e.g. one manifest per image in a shared folder).
+    void write(const std::filesystem::path& dir, const std::string& name);
 
 private:
     nlohmann::json mJson;

@@ -107,3 +107,27 @@ TEST(RenderCommand, SphereSurfaceFrameHasTheAnalyticTotalCurvature) {
     EXPECT_GT(hits, 100);
     fs::remove_all(out);
 }
+
+// Two renders into one folder: each keeps its own <stem>.manifest.json naming its outputs;
+// manifest.json is the latest one's.
+TEST(RenderCommand, RendersSharingAFolderKeepTheirOwnManifests) {
+    const fs::path out = freshDir("curvflow-render-two");
+    fs::create_directories(out);
+    for (const char* name : {"a", "b"}) {
+        const auto r = runCurvflow("--quiet render --input scene:sphere,voxels=16 --size 24x24 "
+                                   "--preset total --out " + (out / (std::string(name) + ".exr")).string());
+        ASSERT_EQ(r.exitCode, 0) << r.err;
+    }
+    auto outputsOf = [&](const fs::path& m) {
+        std::ifstream in(m);
+        const nlohmann::json j = nlohmann::json::parse(in);
+        return j["outputs"].dump();
+    };
+    ASSERT_TRUE(fs::exists(out / "a.manifest.json"));
+    ASSERT_TRUE(fs::exists(out / "b.manifest.json"));
+    EXPECT_NE(outputsOf(out / "a.manifest.json").find("a.exr"), std::string::npos);
+    EXPECT_EQ(outputsOf(out / "a.manifest.json").find("b.exr"), std::string::npos);
+    EXPECT_NE(outputsOf(out / "b.manifest.json").find("b.exr"), std::string::npos);
+    EXPECT_NE(outputsOf(out / "manifest.json").find("b.exr"), std::string::npos);
+    fs::remove_all(out);
+}
