@@ -23,7 +23,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
-#include <string_view>
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define CF_PROBE_X86 1
@@ -32,6 +31,7 @@
 #define CF_PROBE_X86 0
 #endif
 
+#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
 #include "curvature/util/math.h"
 
@@ -115,17 +115,7 @@ inline void ProbeT<S>::weights(const WeightTable& table, double t, double* w) {
 
 template <int S>
 bool ProbeT<S>::cpuHasAvx2Fma() {
-#if CF_PROBE_X86
-    static const bool has = [] {
-        const char* off = std::getenv("CURVFLOW_NO_AVX2");  // A/B switch for benchmarks
-        if (off && *off && std::string_view(off) != "0") return false;
-        __builtin_cpu_init();
-        return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-    }();
-    return has;
-#else
-    return false;
-#endif
+    return curvflow::cpuHasAvx2Fma();
 }
 
 template <int S>

@@ -48,17 +48,30 @@ StepStats Evolver::measure() const {
 
 StepStats Evolver::step(double dt) {
     WallTimer timer;
+    const bool watchEnergy = renormalizesWhenEnergyRises();
+    if (watchEnergy && !mHaveEnergy) {  // first step, or resumed: the energy of phi now
+        mEnergy = measure().energy;
+        mHaveEnergy = true;
+    }
     double rms = 0.0, maxChange = 0.0;
     bool finite = std::isfinite(dt) && dt > 0.0 && advance(dt, rms, maxChange);
     double renormSeconds = 0.0;
-    if (finite) {
+    auto renorm = [&] {
         WallTimer renormTimer;
         renormalize(*mGrid, mParams.renormIterations, mParams.threaded);
-        renormSeconds = renormTimer.seconds();
-    }
+        bandRebuilt();
+        renormSeconds += renormTimer.seconds();
+    };
+    const bool due = finite && renormalizationDue();
+    if (due) renorm();
     ++mIteration;
     mTime += dt;
     StepStats s = measure();
+    if (finite && s.finite && !due && watchEnergy && s.energy > mEnergy) {
+        renorm();
+        s = measure();
+    }
+    mEnergy = s.energy;
     s.dt = dt;
     s.rmsChangeVoxels = rms;
     s.maxChangeVoxels = maxChange;
@@ -84,8 +97,9 @@ std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGr
              "dt factor must be > 0, got ", params.dtFactor);
     CF_CHECK(ConfigError, params.normalIterations >= 0 && params.refitIterations >= 1 &&
                               params.regularizationIterations >= 0 &&
-                              params.renormIterations >= 1,
-             "iteration counts: normal >= 0, regularization >= 0, refit >= 1, renorm >= 1");
+                              params.renormIterations >= 1 && params.renormEvery >= 1,
+             "iteration counts: normal >= 0, regularization >= 0, refit >= 1, renorm >= 1, "
+             "renorm-every >= 1");
     CF_CHECK(ConfigError, params.halfWidthVoxels >= 0, "band half-width must be >= 0 (0: derive)");
     std::unique_ptr<Evolver> e;
     if (method == "mcf") {

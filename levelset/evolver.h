@@ -60,10 +60,19 @@ struct EvolverParams {
     /// Narrow-band half-width in voxels; 0: derived from the widest stencil in use
     /// (requiredHalfWidthVoxels()). A value below the requirement is a ConfigError.
     int halfWidthVoxels = 0;
-    /// Eikonal renormalisation iterations of OpenVDB's LevelSetTracker after each step.
+    /// Eikonal renormalisation iterations of OpenVDB's LevelSetTracker per renormalisation.
     int renormIterations = 1;
+    /// "iso", "aniso": renormalise (and rebuild the band) after every K-th iteration, counted
+    /// from iteration 0, and also after any iteration that brought the interface within
+    /// halfWidth - 1.5 voxels of the band's edge or raised the total-curvature energy (so the
+    /// energy stays as monotone as with K = 1). "mcf" and "fourth" renormalise after every
+    /// iteration. Must be >= 1. 1: every iteration (the method as published).
+    int renormEvery = 4;
     /// false: every loop runs serially (results are identical either way).
     bool threaded = true;
+    /// "iso", "aniso": diffuse the normals with the AVX2 kernel where the CPU has it (and
+    /// CURVFLOW_NO_AVX2 is unset); false: the scalar kernel. Results are identical either way.
+    bool vectorized = true;
 };
 
 /// @brief What one iteration did and what the surface is now. Iteration 0 describes the
@@ -122,6 +131,7 @@ public:
     void resumeAt(int iteration, double time) {
         mIteration = iteration;
         mTime = time;
+        mHaveEnergy = false;
     }
 
     /// @brief Band half-width the widest stencil of this method needs (voxels).
@@ -137,12 +147,23 @@ protected:
     /// @brief One update of phi by `dt`, written into the grid (band topology unchanged),
     /// with the RMS and max change on interface voxels (voxels). Returns false on NaN/Inf.
     virtual bool advance(double dt, double& rmsChangeVoxels, double& maxChangeVoxels) = 0;
+    /// @brief Whether step() renormalises after the advance() it just made (called with
+    /// mIteration not yet incremented). Must depend on phi and the iteration count only, so
+    /// that a run resumed from a snapshot repeats the uninterrupted one. Default: always.
+    virtual bool renormalizationDue() const { return true; }
+    /// @brief Called after each renormalisation: the band's topology may have changed.
+    virtual void bandRebuilt() {}
+    /// @brief true: a step that was not due to renormalise still does when it raised the
+    /// total-curvature energy (then measures again). Default: false.
+    virtual bool renormalizesWhenEnergyRises() const { return false; }
 
     openvdb::FloatGrid::Ptr mGrid;
     EvolverParams mParams;
     int mHalfWidth = 3;
     int mIteration = 0;
     double mTime = 0.0;
+    double mEnergy = 0.0;      ///< energy after the last step (renormalizesWhenEnergyRises)
+    bool mHaveEnergy = false;  ///< false: measure phi before the next step
 
     friend std::unique_ptr<Evolver> makeEvolver(const std::string&, openvdb::FloatGrid::Ptr,
                                                 const EvolverParams&);

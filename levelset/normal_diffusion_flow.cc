@@ -12,25 +12,43 @@
 ///   3. refit phi: dphi/dt = |grad phi| (kappa - div N), with kappa = div N0 by the same
 ///      central differences as div N: wherever the processing left the normals alone (a clean
 ///      sphere, a kept crease) the force is exactly zero;
-///   4. the base class renormalises phi and rebuilds the band (LevelSetTracker).
-/// The inner band is flattened once per iteration into arrays with a 6-neighbour table, so
-/// the diffusion sub-steps are plain array sweeps (cost ~ interface voxels x sub-steps).
+///   4. the base class renormalises phi and rebuilds the band (LevelSetTracker) after every
+///      EvolverParams::renormEvery-th iteration, and sooner when the interface has moved
+///      towards the band's edge (renormalizationDue()).
+///
+/// Data layout. Every step works on flat arrays, not on the tree:
+/// - FlatBand: all active voxels in leaf order, their six face neighbours and their address
+///   in the leaf buffers. Built once per band topology, i.e. after each renormalisation.
+/// - InnerBand: the voxels with |phi| < 3.5 voxels, re-selected from phi every iteration,
+///   with neighbour indices into itself.
+/// A missing neighbour is stored as the voxel's own index, so the sums need no branches: a
+/// difference with oneself is zero (no flux), and a one-sided difference is the central
+/// formula with weight 1 instead of 1/2.
+/// The step is a function of phi alone (which voxels are active, and their values), so a
+/// run resumed from a snapshot continues exactly as the uninterrupted run.
 #include <openvdb/tree/LeafManager.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
 #include <vector>
 
+#include "curvature/util/cpu.h"
 #include "levelset/band_update.h"
 #include "levelset/flows.h"
 #include "levelset/narrow_band.h"
+
+#if CURVFLOW_X86
+#include <immintrin.h>
+#endif
 
 namespace curvflow::levelset::detail {
 
 namespace {
 using openvdb::Coord;
 using openvdb::Vec3f;
+using Neighbours = std::array<std::int32_t, 6>;  ///< -x, +x, -y, +y, -z, +z
 
 /// Explicit normal-diffusion sub-step in index units: dt = 1/8 voxel^2 < 1/6 (stability).
 constexpr float kNormalDt = 0.125f;
@@ -43,164 +61,367 @@ constexpr float kNormalDt = 0.125f;
 /// 0.0024 voxel and the noisy sphere keeps improving (10x at 400 iterations). Costs a band of
 /// half-width 4 instead of 3.
 constexpr float kInnerBand = 3.5f;
+/// The band is rebuilt early when a voxel on its edge (one with an inactive neighbour) is
+/// nearer the interface than halfWidth - kEdgeMargin voxels: after a renormalisation edge
+/// voxels sit at halfWidth - 1 or further, so the interface has moved half a voxel towards
+/// the edge since.
+constexpr float kEdgeMargin = 1.5f;
 
-/// The inner band as arrays: voxel i at ijk[i], neighbours nb[i][2a] (-a) and nb[i][2a+1]
-/// (+a), -1 where the neighbour is outside the inner band. Indices follow leaf order.
-struct InnerBand {
-    std::vector<Coord> ijk;
-    std::vector<std::array<std::int32_t, 6>> nb;
+/// Run body(begin, end) over blocks of [0, n).
+template <class BodyT>
+void forEachBlock(std::size_t n, bool threaded, const BodyT& body) {
+    constexpr std::size_t kBlock = 2048;
+    forEachLeaf((n + kBlock - 1) / kBlock, threaded, [&](std::size_t k) {
+        body(k * kBlock, std::min(n, (k + 1) * kBlock));
+    });
+}
 
-    void build(const openvdb::FloatGrid& phi, bool threaded) {
-        const float limit = kInnerBand * float(phi.voxelSize()[0]);
-        openvdb::Int32Tree index(phi.tree(), -1, openvdb::TopologyCopy());
-        openvdb::tree::LeafManager<openvdb::Int32Tree> leafs(index);
-        std::vector<std::size_t> offset(leafs.leafCount() + 1, 0);
-        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-            const auto* src = phi.tree().probeConstLeaf(leafs.leaf(n).origin());
-            std::size_t c = 0;
-            for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
-                if (src && std::abs(src->getValue(it.pos())) < limit) ++c;
+/// Every active voxel of phi, flattened in leaf order.
+struct FlatBand {
+    std::vector<Neighbours> nb;       ///< face neighbours, own index where inactive
+    std::vector<float*> value;        ///< where the voxel's value lives in its leaf buffer
+    std::vector<std::int32_t> edge;   ///< voxels with at least one inactive neighbour
+    std::vector<float> phi;           ///< the values, loaded at each step
+    std::size_t leafCount = 0;
+    openvdb::Index64 activeVoxels = 0;
+
+    std::size_t size() const { return nb.size(); }
+    bool matches(const openvdb::FloatGrid& grid) const {
+        return !nb.empty() && grid.tree().leafCount() == leafCount &&
+               grid.tree().activeVoxelCount() == activeVoxels;
+    }
+
+    void build(openvdb::FloatGrid& grid, bool threaded) {
+        using Leaf = openvdb::FloatTree::LeafNodeType;
+        constexpr int kDim = int(Leaf::DIM);
+        openvdb::tree::LeafManager<openvdb::FloatTree> leafs(grid.tree());
+        const std::size_t nLeafs = leafs.leafCount();
+        // A voxel's index: its leaf's first index plus the active voxels before it in the
+        // leaf (popcount over the value mask's 64-bit words). No index tree is allocated
+        // (on this VM a page fault costs ~12 us, so a tree the size of the band costs more
+        // than the whole build).
+        struct LeafInfo {
+            std::int32_t first;
+            std::int32_t wordStart[Leaf::NodeMaskType::WORD_COUNT];
+            std::uint64_t words[Leaf::NodeMaskType::WORD_COUNT];  // bit i = voxel offset i
+            std::int32_t face[6];  // leaf numbers of the face neighbours, -1 where none
+        };
+        std::vector<LeafInfo> info(nLeafs);
+        std::int32_t count = 0;
+        for (std::size_t n = 0; n < nLeafs; ++n) {
+            const auto& mask = leafs.leaf(n).getValueMask();
+            LeafInfo& l = info[n];
+            l.first = count;
+            std::int32_t c = 0;
+            for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
+                l.words[w] = mask.template getWord<std::uint64_t>(w);
+                l.wordStart[w] = c;
+                c += std::int32_t(__builtin_popcountll(l.words[w]));
             }
-            offset[n + 1] = c;
-        });
-        for (std::size_t n = 0; n < leafs.leafCount(); ++n) offset[n + 1] += offset[n];
-        ijk.resize(offset.back());
-        nb.resize(offset.back());
-        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-            const auto* src = phi.tree().probeConstLeaf(leafs.leaf(n).origin());
-            std::size_t i = offset[n];
-            for (auto it = leafs.leaf(n).beginValueOn(); it; ++it) {
-                if (src && std::abs(src->getValue(it.pos())) < limit) {
-                    ijk[i] = it.getCoord();
-                    it.setValue(std::int32_t(i++));
-                } else {
-                    it.setValueOff();
-                }
+            count += c;
+        }
+        {
+            // Leaf numbers by origin: a sorted list (thousands of leaves, six lookups each).
+            std::vector<std::pair<Coord, std::int32_t>> byOrigin(nLeafs);
+            for (std::size_t n = 0; n < nLeafs; ++n) {
+                byOrigin[n] = {leafs.leaf(n).origin(), std::int32_t(n)};
             }
-        });
-        forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
-            openvdb::tree::ValueAccessor<const openvdb::Int32Tree> acc(index);
-            for (std::size_t i = b; i < e; ++i) {
+            auto less = [](const std::pair<Coord, std::int32_t>& a,
+                           const std::pair<Coord, std::int32_t>& b) { return a.first < b.first; };
+            std::sort(byOrigin.begin(), byOrigin.end(), less);
+            forEachLeaf(nLeafs, threaded, [&](std::size_t n) {
                 for (int a = 0; a < 3; ++a) {
                     for (int s = 0; s < 2; ++s) {
-                        Coord q = ijk[i];
-                        q[a] += s ? 1 : -1;
+                        Coord o = leafs.leaf(n).origin();
+                        o[a] += s ? kDim : -kDim;
+                        const auto it = std::lower_bound(byOrigin.begin(), byOrigin.end(),
+                                                         std::make_pair(o, 0), less);
+                        info[n].face[2 * a + s] =
+                            it != byOrigin.end() && it->first == o ? it->second : -1;
+                    }
+                }
+            });
+        }
+        auto indexOf = [&](const LeafInfo& l, openvdb::Index pos) -> std::int32_t {
+            const std::uint64_t word = l.words[pos >> 6];
+            const std::uint64_t bit = std::uint64_t(1) << (pos & 63);
+            if (!(word & bit)) return -1;
+            return l.first + l.wordStart[pos >> 6] +
+                   std::int32_t(__builtin_popcountll(word & (bit - 1)));
+        };
+        nb.resize(std::size_t(count));
+        value.resize(std::size_t(count));
+        phi.resize(std::size_t(count));
+        leafCount = grid.tree().leafCount();
+        activeVoxels = grid.tree().activeVoxelCount();
+        constexpr int kStride[3] = {kDim * kDim, kDim, 1};
+        forEachLeaf(nLeafs, threaded, [&](std::size_t n) {
+            Leaf& leaf = leafs.leaf(n);
+            const LeafInfo& l = info[n];
+            float* data = leaf.buffer().data();
+            std::int32_t i = l.first;
+            for (auto it = leaf.cbeginValueOn(); it; ++it, ++i) {
+                const openvdb::Index pos = it.pos();
+                value[std::size_t(i)] = data + pos;
+                const Coord local = Leaf::offsetToLocalCoord(pos);
+                Neighbours& out = nb[std::size_t(i)];
+                for (int a = 0; a < 3; ++a) {
+                    for (int s = 0; s < 2; ++s) {
+                        const int c = local[a] + (s ? 1 : -1);
                         std::int32_t j;
-                        nb[i][2 * a + s] = acc.probeValue(q, j) ? j : -1;
+                        if (c >= 0 && c < kDim) {
+                            j = indexOf(l, openvdb::Index(int(pos) + (s ? kStride[a] : -kStride[a])));
+                        } else {
+                            const std::int32_t other = l.face[2 * a + s];
+                            // wrap to the far side of the neighbouring leaf
+                            const int wrapped = int(pos) + (s ? -(kDim - 1) : (kDim - 1)) * kStride[a];
+                            j = other >= 0 ? indexOf(info[std::size_t(other)], openvdb::Index(wrapped)) : -1;
+                        }
+                        out[std::size_t(2 * a + s)] = j >= 0 ? j : i;
                     }
                 }
             }
         });
+        edge.clear();
+        for (std::size_t i = 0; i < std::size_t(count); ++i) {
+            const Neighbours& v = nb[i];
+            if (std::find(v.begin(), v.end(), std::int32_t(i)) != v.end()) {
+                edge.push_back(std::int32_t(i));
+            }
+        }
     }
 
-    std::size_t size() const { return ijk.size(); }
-
-    /// Run body(begin, end) over blocks of voxel indices.
-    template <class BodyT>
-    void forEachBlock(bool threaded, const BodyT& body) const {
-        const std::size_t n = ijk.size(), block = 2048;
-        forEachLeaf((n + block - 1) / block, threaded, [&](std::size_t k) {
-            body(k * block, std::min(n, (k + 1) * block));
+    void load(bool threaded) {
+        forEachBlock(size(), threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t i = b; i < e; ++i) phi[i] = *value[i];
         });
     }
 
-    /// Central difference of field `f` at voxel i along axis a (index units), one-sided at
-    /// the inner band's edge, 0 when both neighbours are missing.
-    template <class T>
-    T diff(const std::vector<T>& f, std::size_t i, int a) const {
-        const std::int32_t m = nb[i][2 * a], p = nb[i][2 * a + 1];
-        if (m >= 0 && p >= 0) return (f[p] - f[m]) * 0.5f;
-        if (p >= 0) return f[p] - f[i];
-        if (m >= 0) return f[i] - f[m];
-        return T(0);
+    /// Gradient of phi (index units) at voxel i.
+    openvdb::Vec3d gradient(std::int32_t i) const {
+        const Neighbours& v = nb[std::size_t(i)];
+        openvdb::Vec3d g;
+        for (int a = 0; a < 3; ++a) {
+            const std::int32_t m = v[std::size_t(2 * a)], p = v[std::size_t(2 * a + 1)];
+            const double d = double(phi[std::size_t(p)]) - double(phi[std::size_t(m)]);
+            g[a] = (m != i && p != i) ? 0.5 * d : d;
+        }
+        return g;
     }
 };
 
-/// Central-difference gradient of phi (index units) at ijk, one-sided next to the band's edge.
-template <class AccT>
-openvdb::Vec3d phiGradient(const AccT& acc, const Coord& ijk) {
-    openvdb::Vec3d g;
-    const double c = acc.getValue(ijk);
-    for (int a = 0; a < 3; ++a) {
-        Coord qp = ijk, qm = ijk;
-        qp[a] += 1;
-        qm[a] -= 1;
-        float vp, vm;
-        const bool hp = acc.probeValue(qp, vp), hm = acc.probeValue(qm, vm);
-        g[a] = hp && hm ? 0.5 * (double(vp) - vm) : hp ? vp - c : hm ? c - vm : 0.0;
+/// The inner band |phi| < kInnerBand voxels as indices into the FlatBand, in its order, with
+/// neighbour indices into itself (own index where the neighbour is not in the inner band),
+/// one array per face (-x, +x, -y, +y, -z, +z) so that eight voxels' neighbours load at once.
+struct InnerBand {
+    std::vector<std::int32_t> full;
+    std::array<std::vector<std::int32_t>, 6> nb;
+    std::vector<std::int32_t> innerOf;  // scratch: FlatBand index -> inner index or -1
+
+    std::size_t size() const { return full.size(); }
+
+    void select(const FlatBand& band, float limit, bool threaded) {
+        innerOf.assign(band.size(), -1);
+        full.clear();
+        for (std::size_t i = 0; i < band.size(); ++i) {
+            if (std::abs(band.phi[i]) < limit) {
+                innerOf[i] = std::int32_t(full.size());
+                full.push_back(std::int32_t(i));
+            }
+        }
+        for (auto& face : nb) face.resize(full.size());
+        forEachBlock(full.size(), threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t k = b; k < e; ++k) {
+                const Neighbours& v = band.nb[std::size_t(full[k])];
+                for (std::size_t f = 0; f < 6; ++f) {
+                    const std::int32_t j = innerOf[std::size_t(v[f])];
+                    nb[f][k] = j >= 0 ? j : std::int32_t(k);
+                }
+            }
+        });
     }
-    return g;
-}
+
+    /// Difference of f along axis a at inner voxel i (index units): central, one-sided where
+    /// one neighbour is missing, 0 where both are.
+    float axisDiff(const float* f, std::size_t i, int a) const {
+        const std::int32_t m = nb[std::size_t(2 * a)][i], p = nb[std::size_t(2 * a + 1)][i];
+        const float d = f[p] - f[m];
+        return (m != std::int32_t(i) && p != std::int32_t(i)) ? d * 0.5f : d;
+    }
+};
+
+/// A unit normal per inner-band voxel, one array per component (the sweeps below gather
+/// six neighbours per voxel; three float arrays keep each gather to one cache line).
+struct NormalField {
+    std::vector<float> x, y, z;
+    void resize(std::size_t n) {
+        x.resize(n);
+        y.resize(n);
+        z.resize(n);
+    }
+    std::size_t size() const { return x.size(); }
+    const std::vector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
+};
 
 /// N0 = grad phi / |grad phi|, and |grad phi| (world units), on the inner band.
-void computeNormals(const openvdb::FloatGrid& phi, const InnerBand& band, bool threaded,
-                    std::vector<Vec3f>& normals, std::vector<float>& normGrad) {
-    normals.resize(band.size());
-    normGrad.resize(band.size());
-    const double invDx = 1.0 / phi.voxelSize()[0];
-    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
-        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(phi.tree());
-        for (std::size_t i = b; i < e; ++i) {
-            const openvdb::Vec3d g = phiGradient(acc, band.ijk[i]);
+void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
+                    NormalField& normals, std::vector<float>& normGrad) {
+    normals.resize(inner.size());
+    normGrad.resize(inner.size());
+    const double invDx = 1.0 / dx;
+    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
+        for (std::size_t k = b; k < e; ++k) {
+            const openvdb::Vec3d g = band.gradient(inner.full[k]);
             const double len = g.length();
             const bool ok = len > 0.0 && std::isfinite(len);
-            normals[i] = ok ? Vec3f(g / len) : Vec3f(0.f);
-            normGrad[i] = ok ? float(len * invDx) : 0.f;
+            const Vec3f n = ok ? Vec3f(g / len) : Vec3f(0.f);
+            normals.x[k] = n[0];
+            normals.y[k] = n[1];
+            normals.z[k] = n[2];
+            normGrad[k] = ok ? float(len * invDx) : 0.f;
         }
     });
 }
 
-/// `iterations` explicit sub-steps of dN/dt = div(g grad N), renormalising N to unit length.
-/// g empty: conductance 1. Face conductance: mean of the two voxels' g.
-void diffuseNormals(const InnerBand& band, const std::vector<float>& g, int iterations,
-                    bool threaded, std::vector<Vec3f>& normals) {
-    std::vector<Vec3f> next(normals.size());
-    const bool iso = g.empty();
-    for (int iter = 0; iter < iterations; ++iter) {
-        band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
-            for (std::size_t i = b; i < e; ++i) {
-                const Vec3f nc = normals[i];
-                Vec3f flux(0.f);
-                for (int f = 0; f < 6; ++f) {
-                    const std::int32_t j = band.nb[i][f];
-                    if (j < 0) continue;
-                    const float gf = iso ? 1.f : 0.5f * (g[i] + g[j]);
-                    flux += gf * (normals[j] - nc);
-                }
-                const Vec3f nn = nc + kNormalDt * flux;
-                const float len = nn.length();
-                next[i] = len > 0.f ? nn / len : nc;
+/// One explicit sub-step of dN/dt = div(g grad N) for inner voxels [b, e), renormalising
+/// N to unit length: N' = (N + dt F) / |N + dt F| with F = sum over faces of
+/// g_f (N_j - N) (iso: g_f = 1, F = sum N_j - 6 N; aniso: g_f = (g_i + g_j) / 2).
+/// Scalar reference of diffuseStepAvx2, which computes the same roundings.
+void diffuseStep(const InnerBand& inner, const float* g, const NormalField& n, NormalField& out,
+                 std::size_t b, std::size_t e) {
+    const float *nx = n.x.data(), *ny = n.y.data(), *nz = n.z.data();
+    for (std::size_t i = b; i < e; ++i) {
+        const float cx = nx[i], cy = ny[i], cz = nz[i];
+        float fx = 0.f, fy = 0.f, fz = 0.f;
+        if (!g) {
+            for (std::size_t f = 0; f < 6; ++f) {
+                const std::int32_t j = inner.nb[f][i];
+                fx += nx[j];
+                fy += ny[j];
+                fz += nz[j];
             }
+            fx -= 6.f * cx;
+            fy -= 6.f * cy;
+            fz -= 6.f * cz;
+        } else {
+            for (std::size_t f = 0; f < 6; ++f) {
+                const std::int32_t j = inner.nb[f][i];
+                const float gf = 0.5f * (g[i] + g[j]);
+                fx += gf * (nx[j] - cx);
+                fy += gf * (ny[j] - cy);
+                fz += gf * (nz[j] - cz);
+            }
+        }
+        const float x = cx + kNormalDt * fx, y = cy + kNormalDt * fy, z = cz + kNormalDt * fz;
+        const float len2 = x * x + y * y + z * z;
+        const bool ok = len2 > 0.f;
+        const float inv = ok ? 1.f / std::sqrt(len2) : 1.f;
+        out.x[i] = ok ? x * inv : cx;
+        out.y[i] = ok ? y * inv : cy;
+        out.z[i] = ok ? z * inv : cz;
+    }
+}
+
+#if CURVFLOW_X86
+/// diffuseStep on eight voxels at a time (AVX2 gathers). No FMA, so that every rounding is the
+/// scalar one and both paths give the same bits (tested).
+__attribute__((target("avx2"))) void diffuseStepAvx2(const InnerBand& inner, const float* g,
+                                                     const NormalField& n, NormalField& out,
+                                                     std::size_t b, std::size_t e) {
+    const float *nx = n.x.data(), *ny = n.y.data(), *nz = n.z.data();
+    const __m256 dt = _mm256_set1_ps(kNormalDt), six = _mm256_set1_ps(6.f),
+                 half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.f),
+                 zero = _mm256_setzero_ps();
+    std::size_t i = b;
+    for (; i + 8 <= e; i += 8) {
+        const __m256 cx = _mm256_loadu_ps(nx + i), cy = _mm256_loadu_ps(ny + i),
+                     cz = _mm256_loadu_ps(nz + i);
+        __m256 fx = zero, fy = zero, fz = zero;
+        if (!g) {
+            for (std::size_t f = 0; f < 6; ++f) {
+                const __m256i j =
+                    _mm256_loadu_si256(reinterpret_cast<const __m256i*>(inner.nb[f].data() + i));
+                fx = _mm256_add_ps(fx, _mm256_i32gather_ps(nx, j, 4));
+                fy = _mm256_add_ps(fy, _mm256_i32gather_ps(ny, j, 4));
+                fz = _mm256_add_ps(fz, _mm256_i32gather_ps(nz, j, 4));
+            }
+            fx = _mm256_sub_ps(fx, _mm256_mul_ps(six, cx));
+            fy = _mm256_sub_ps(fy, _mm256_mul_ps(six, cy));
+            fz = _mm256_sub_ps(fz, _mm256_mul_ps(six, cz));
+        } else {
+            const __m256 gi = _mm256_loadu_ps(g + i);
+            for (std::size_t f = 0; f < 6; ++f) {
+                const __m256i j =
+                    _mm256_loadu_si256(reinterpret_cast<const __m256i*>(inner.nb[f].data() + i));
+                const __m256 gf = _mm256_mul_ps(half, _mm256_add_ps(gi, _mm256_i32gather_ps(g, j, 4)));
+                fx = _mm256_add_ps(fx, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(nx, j, 4), cx)));
+                fy = _mm256_add_ps(fy, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(ny, j, 4), cy)));
+                fz = _mm256_add_ps(fz, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(nz, j, 4), cz)));
+            }
+        }
+        const __m256 x = _mm256_add_ps(cx, _mm256_mul_ps(dt, fx)),
+                     y = _mm256_add_ps(cy, _mm256_mul_ps(dt, fy)),
+                     z = _mm256_add_ps(cz, _mm256_mul_ps(dt, fz));
+        const __m256 len2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
+                                          _mm256_mul_ps(z, z));
+        const __m256 ok = _mm256_cmp_ps(len2, zero, _CMP_GT_OQ);
+        const __m256 inv = _mm256_blendv_ps(one, _mm256_div_ps(one, _mm256_sqrt_ps(len2)), ok);
+        _mm256_storeu_ps(out.x.data() + i, _mm256_blendv_ps(cx, _mm256_mul_ps(x, inv), ok));
+        _mm256_storeu_ps(out.y.data() + i, _mm256_blendv_ps(cy, _mm256_mul_ps(y, inv), ok));
+        _mm256_storeu_ps(out.z.data() + i, _mm256_blendv_ps(cz, _mm256_mul_ps(z, inv), ok));
+    }
+    diffuseStep(inner, g, n, out, i, e);
+}
+#endif
+
+/// `iterations` sub-steps of diffuseStep over the inner band. g empty: conductance 1.
+/// `next` is scratch. `vectorized`: the AVX2 kernel (same results; only where the CPU has it).
+void diffuseNormals(const InnerBand& inner, const std::vector<float>& g, int iterations,
+                    bool threaded, bool vectorized, NormalField& normals, NormalField& next) {
+    next.resize(normals.size());
+    const float* gv = g.empty() ? nullptr : g.data();
+    for (int iter = 0; iter < iterations; ++iter) {
+        forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
+#if CURVFLOW_X86
+            if (vectorized) return diffuseStepAvx2(inner, gv, normals, next, b, e);
+#endif
+            diffuseStep(inner, gv, normals, next, b, e);
         });
-        normals.swap(next);
+        std::swap(normals, next);
     }
 }
 
 /// Perona-Malik conductance on the normals' variation per voxel, v^2 = sum_a |dN/da|^2
 /// (index units, so v is about the angle the normal turns per voxel): g = exp(-v^2/(2 mu^2)).
-std::vector<float> conductance(const InnerBand& band, const std::vector<Vec3f>& normals,
-                               double mu, bool threaded) {
-    std::vector<float> g(band.size());
+void conductance(const InnerBand& inner, const NormalField& normals, double mu, bool threaded,
+                 std::vector<float>& g) {
+    g.resize(inner.size());
     const float inv2mu2 = float(1.0 / (2.0 * mu * mu));
-    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
         for (std::size_t i = b; i < e; ++i) {
             float v2 = 0.f;
-            for (int a = 0; a < 3; ++a) v2 += band.diff(normals, i, a).lengthSqr();
+            for (int a = 0; a < 3; ++a) {
+                for (int c = 0; c < 3; ++c) {
+                    const float d = inner.axisDiff(normals[c].data(), i, a);
+                    v2 += d * d;
+                }
+            }
             g[i] = std::exp(-v2 * inv2mu2);
         }
     });
-    return g;
 }
 
 /// div N (1/world units) by central differences.
-void divergence(const InnerBand& band, const std::vector<Vec3f>& normals, double dx,
-                bool threaded, std::vector<float>& div) {
-    div.resize(band.size());
+void divergence(const InnerBand& inner, const NormalField& normals, double dx, bool threaded,
+                std::vector<float>& div) {
+    div.resize(inner.size());
     const float invDx = float(1.0 / dx);
-    band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
         for (std::size_t i = b; i < e; ++i) {
             float d = 0.f;
-            for (int a = 0; a < 3; ++a) d += band.diff(normals, i, a)[a];
+            for (int a = 0; a < 3; ++a) {
+                d += inner.axisDiff(normals[a].data(), i, a);
+            }
             div[i] = d * invDx;
         }
     });
@@ -220,52 +441,61 @@ public:
     int requiredHalfWidthVoxels() const override { return levelset::requiredHalfWidthVoxels(3); }
 
 protected:
+    bool renormalizationDue() const override {
+        return mNearEdge || (mIteration + 1) % std::max(1, mParams.renormEvery) == 0;
+    }
+    void bandRebuilt() override { mBand.nb.clear(); }
+    bool renormalizesWhenEnergyRises() const override { return true; }
+
     bool advance(double dt, double& rms, double& maxChange) override {
         openvdb::FloatGrid& phi = *mGrid;
         const bool threaded = mParams.threaded;
         const double dx = phi.voxelSize()[0];
 
         // 1. Normals from phi on the inner band.
-        InnerBand band;
-        band.build(phi, threaded);
-        std::vector<Vec3f> n0, normals;
-        std::vector<float> normGrad, divTarget, divNow, g;
-        computeNormals(phi, band, threaded, n0, normGrad);
-        normals = n0;
+        if (!mBand.matches(phi)) mBand.build(phi, threaded);
+        mBand.load(threaded);
+        mInner.select(mBand, kInnerBand * float(dx), threaded);
+        computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
+        mNormals = mN0;
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy).
+        mG.clear();
         if (mAnisotropic) {
-            std::vector<Vec3f> regularised = n0;
-            diffuseNormals(band, {}, mParams.regularizationIterations, threaded, regularised);
-            g = conductance(band, regularised, mParams.conductance, threaded);
+            mRegularised = mN0;
+            diffuseNormals(mInner, {}, mParams.regularizationIterations, threaded, mVectorized,
+                           mRegularised, mScratch);
+            conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
         }
-        diffuseNormals(band, g, mParams.normalIterations, threaded, normals);
+        diffuseNormals(mInner, mG, mParams.normalIterations, threaded, mVectorized, mNormals,
+                       mScratch);
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
-        divergence(band, normals, dx, threaded, divTarget);
-        std::vector<float> increment(band.size());
+        divergence(mInner, mNormals, dx, threaded, mDivTarget);
+        mIncrement.resize(mInner.size());
         double sumSq = 0.0;
         maxChange = 0.0;
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
-            if (r > 0) computeNormals(phi, band, threaded, n0, normGrad);
-            divergence(band, n0, dx, threaded, divNow);
-            band.forEachBlock(threaded, [&](std::size_t b, std::size_t e) {
+            if (r > 0) computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
+            divergence(mInner, mN0, dx, threaded, mDivNow);
+            forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 for (std::size_t i = b; i < e; ++i) {
-                    increment[i] = float(dt * double(normGrad[i]) *
-                                         (double(divNow[i]) - double(divTarget[i])));
+                    mIncrement[i] = float(dt * double(mNormGrad[i]) *
+                                          (double(mDivNow[i]) - double(mDivTarget[i])));
                 }
             });
             // Apply (serially: cheap, and the sums are then in a fixed order).
-            openvdb::tree::ValueAccessor<openvdb::FloatTree> acc(phi.tree());
             ChangeSums c;
-            for (std::size_t i = 0; i < band.size(); ++i) {
-                const float p = acc.getValue(band.ijk[i]);
-                const float q = p + increment[i];
-                acc.setValueOnly(band.ijk[i], q);
+            for (std::size_t k = 0; k < mInner.size(); ++k) {
+                const std::size_t i = std::size_t(mInner.full[k]);
+                const float p = mBand.phi[i];
+                const float q = p + mIncrement[k];
+                mBand.phi[i] = q;
+                *mBand.value[i] = q;
                 if (!std::isfinite(q)) { c.finite = false; continue; }
                 if (std::abs(p) < dx) {
-                    const double dv = increment[i] / dx;
+                    const double dv = mIncrement[k] / dx;
                     c.sumSq += dv * dv;
                     c.maxAbs = std::max(c.maxAbs, std::abs(dv));
                     ++c.count;
@@ -276,11 +506,27 @@ protected:
             finite = c.finite;
         }
         rms = std::sqrt(sumSq);
+
+        // 4. Has the interface come near the band's edge? (Then rebuild it now.)
+        const float edgeLimit = (float(mHalfWidth) - kEdgeMargin) * float(dx);
+        mNearEdge = false;
+        for (const std::int32_t i : mBand.edge) {
+            if (std::abs(mBand.phi[std::size_t(i)]) < edgeLimit) {
+                mNearEdge = true;
+                break;
+            }
+        }
         return finite;
     }
 
 private:
     bool mAnisotropic;
+    bool mNearEdge = false;
+    bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
+    FlatBand mBand;
+    InnerBand mInner;
+    NormalField mN0, mNormals, mRegularised, mScratch;
+    std::vector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
 };
 }  // namespace
 

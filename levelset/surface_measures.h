@@ -21,8 +21,10 @@ struct SurfaceMeasures {
     bool finite = true;      ///< false when a band value is NaN/Inf (those voxels are skipped)
 };
 
-/// @brief Measure `phi` (a level set, negative inside). Curvatures from OpenVDB's
-/// CurvatureStencil: kappa = 2 * its mean, kT^2 = kappa^2 - 2 K.
+/// @brief Measure `phi` (a level set, negative inside). Curvatures from the central-difference
+/// gradient g and Hessian H (the 19-point stencil): kappa = (|g|^2 tr H - g.H.g) / |g|^3,
+/// K = g.adj(H).g / |g|^4, kT^2 = kappa^2 - 2 K (the same stencil and formulas as OpenVDB's
+/// CurvatureStencil, read from the leaf buffers instead of through tree accessors).
 SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded = true);
 
 }  // namespace curvflow::levelset

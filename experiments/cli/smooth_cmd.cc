@@ -43,6 +43,7 @@ struct SmoothOptions {
     int regularizationIterations = levelset::EvolverParams{}.regularizationIterations;
     int refitIterations = levelset::EvolverParams{}.refitIterations;
     int renormIterations = levelset::EvolverParams{}.renormIterations;
+    int renormEvery = levelset::EvolverParams{}.renormEvery;
     int bandWidth = 0;
     double rmsTolerance = 0.0;
     double energyGrowth = levelset::StopRules{}.energyGrowthTolerance;
@@ -112,6 +113,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.regularizationIterations = o.regularizationIterations;
     params.refitIterations = o.refitIterations;
     params.renormIterations = o.renormIterations;
+    params.renormEvery = o.renormEvery;
     params.halfWidthVoxels = o.bandWidth;
     params.threaded = global.effectiveThreads() > 1;
     auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
@@ -209,6 +211,9 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--refit-iterations", o->refitIterations, "iso/aniso: refit sub-steps");
     app->add_option("--renorm-iterations", o->renormIterations,
                     "Eikonal renormalisation iterations per step (LevelSetTracker)");
+    app->add_option("--renorm-every", o->renormEvery,
+                    "iso/aniso: renormalise after every K-th iteration (and when the interface "
+                    "nears the band's edge)");
     app->add_option("--band-width", o->bandWidth, "band half-width in voxels (0: derived)");
     app->add_option("--rms-tol", o->rmsTolerance, "stop when the RMS change falls below (voxels)");
     app->add_option("--energy-growth", o->energyGrowth,

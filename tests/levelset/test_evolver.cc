@@ -174,7 +174,10 @@ TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
     // The bar: the RMS distance to the true sphere falls at least 10x.
     EXPECT_GT(before / after, 10.0);
     EXPECT_GT(before1 / after1, 10.0);
-    EXPECT_LT(worstRise, 1e-3);
+    // Beyond round-off: between renormalisations phi drifts from a distance and, once the
+    // sphere is smooth, that shows as energy rises of ~1e-4 (renormalisation cadence alone,
+    // iterations 200-450); a step that raised the energy renormalises.
+    EXPECT_LE(worstRise, 1e-9);
     EXPECT_LT(r.last.energy, 0.5 * r.initial.energy);
 }
 
@@ -313,5 +316,102 @@ TEST(Evolver, ThreadCountDoesNotChangeTheResult) {
         for (auto it = a->grid().cbeginValueOn(); it; ++it)
             differ += (*it != acc.getValue(it.getCoord()));
         EXPECT_EQ(differ, 0u) << m;
+    }
+}
+
+namespace {
+/// Number of active voxels whose values differ between two level sets (and topology).
+std::size_t differingVoxels(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b) {
+    if (a.activeVoxelCount() != b.activeVoxelCount()) return a.activeVoxelCount() + 1;
+    auto acc = b.getConstAccessor();
+    std::size_t differ = 0;
+    for (auto it = a.cbeginValueOn(); it; ++it) {
+        float v;
+        differ += !acc.probeValue(it.getCoord(), v) || v != *it;
+    }
+    return differ;
+}
+}  // namespace
+
+TEST(Evolver, VectorizedAndScalarNormalDiffusionGiveTheSameBits) {
+    // The AVX2 kernel avoids FMA so that each rounding is the scalar one.
+    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
+        EvolverParams scalar;
+        scalar.vectorized = false;
+        auto a = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=3"));
+        auto b = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=3"), scalar);
+        for (int i = 0; i < 3; ++i) {
+            const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
+            EXPECT_EQ(sa.energy, sb.energy) << m;
+        }
+        EXPECT_EQ(differingVoxels(a->grid(), b->grid()), 0u) << m;
+    }
+}
+
+TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) {
+    EvolverParams p;
+    p.renormEvery = 3;
+    auto e = makeEvolver("iso", makeScene("sphere,voxels=24,noise=0.3,seed=4"), p);
+    for (int i = 1; i <= 7; ++i) {
+        const StepStats s = e->step(e->dt());
+        // A clean-ish sphere moves far less than half a voxel in 7 iterations: only the
+        // cadence renormalises (iterations 3 and 6).
+        EXPECT_EQ(s.renormSeconds > 0.0, i % 3 == 0) << "iteration " << i;
+    }
+    // mcf renormalises every iteration whatever renormEvery says.
+    auto m = makeEvolver("mcf", makeScene("sphere,voxels=24"), p);
+    EXPECT_GT(m->step(m->dt()).renormSeconds, 0.0);
+
+    // Shift the interface by 1.7 voxels towards the inside edge: the band's inner edge (at 4
+    // voxels after the tracker) is then 2.3 < 4 - 1.5 voxels from it, so the first step
+    // renormalises, and afterwards no edge voxel is that near any more.
+    p.renormEvery = 1000;
+    openvdb::FloatGrid::Ptr shifted = makeScene("sphere,voxels=24");
+    resizeBand(*shifted, 4);
+    const float dx = float(shifted->voxelSize()[0]);
+    for (auto it = shifted->beginValueOn(); it; ++it) it.setValue(*it + 1.7f * dx);
+    auto f = makeEvolver("iso", shifted, p);
+    auto nearestEdgeVoxel = [&](const openvdb::FloatGrid& g) {  // min |phi| / dx on the edge
+        auto acc = g.getConstAccessor();
+        double nearest = 1e9;
+        for (auto it = g.cbeginValueOn(); it; ++it) {
+            bool edge = false;
+            for (int a = 0; a < 3; ++a) {
+                for (int s2 : {-1, 1}) {
+                    openvdb::Coord q = it.getCoord();
+                    q[a] += s2;
+                    edge = edge || !acc.isValueOn(q);
+                }
+            }
+            if (edge) nearest = std::min(nearest, std::abs(double(*it)) / dx);
+        }
+        return nearest;
+    };
+    EXPECT_LT(nearestEdgeVoxel(f->grid()), 2.5);
+    EXPECT_GT(f->step(f->dt()).renormSeconds, 0.0);
+    EXPECT_GE(nearestEdgeVoxel(f->grid()), 2.5) << "rebuilt around the interface";
+
+    EvolverParams bad;
+    bad.renormEvery = 0;
+    EXPECT_THROW(makeEvolver("iso", makeScene("sphere,voxels=16"), bad), ConfigError);
+}
+
+TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
+    // The state of "iso"/"aniso" is phi alone, also between renormalisations: a new evolver
+    // on a copy of the grid after iteration 4 (between the renormalisations after 3 and 6)
+    // continues bit for bit.
+    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
+        EvolverParams p;
+        p.renormEvery = 3;
+        auto full = makeEvolver(m, makeScene("torus,voxels=32,noise=0.4,seed=8"), p);
+        for (int i = 0; i < 4; ++i) full->step(full->dt());
+        auto resumed = makeEvolver(m, full->grid().deepCopy(), p);
+        resumed->resumeAt(full->iteration(), full->time());
+        for (int i = 0; i < 4; ++i) {
+            const StepStats a = full->step(full->dt()), b = resumed->step(resumed->dt());
+            EXPECT_EQ(a.energy, b.energy) << m << " iteration " << a.iteration;
+            EXPECT_EQ(a.renormSeconds > 0.0, b.renormSeconds > 0.0) << m;
+        }
+        EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u) << m;
     }
 }
