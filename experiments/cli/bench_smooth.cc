@@ -62,6 +62,9 @@ struct Row {
     int iterations = 0;
     double time = 0, msPerIteration = 0, updatesPerSecond = 0, rmsErrorVoxels = 0;
     double renormFraction = 0;
+    double energy = kNaN;            ///< total-curvature energy after the run (ours)
+    int renormEvery = 0;             ///< ours: EvolverParams::renormEvery; 0: not ours
+    int renormalisations = 0;        ///< ours: iterations that renormalised
     std::size_t bandVoxels = 0;
     std::string status;
     std::string pairedWith;          ///< ITK rows: our method they are compared with
@@ -74,10 +77,12 @@ struct Curve {
 };
 
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
-            double dtFactor, int renorm, bool threaded, Curve* curve = nullptr) {
+            double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
+            int renormEvery = levelset::EvolverParams{}.renormEvery) {
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
+    p.renormEvery = renormEvery;
     p.threaded = threaded;
     auto e = levelset::makeEvolver(method, levelset::makeScene(sceneSpec), p);
     levelset::StopRules rules;
@@ -86,9 +91,11 @@ Row runOurs(const std::string& sceneSpec, const std::string& method, int iterati
     truth.noiseVoxels = 0.0;
     double renormSeconds = 0.0, stepSeconds = 0.0;
     std::size_t updates = 0;
+    int renormalisations = 0;
     const levelset::RunResult r =
         levelset::run(*e, rules, [&](const openvdb::FloatGrid& g, const levelset::StepStats& s) {
             renormSeconds += s.renormSeconds;
+            renormalisations += s.renormSeconds > 0.0;
             if (s.iteration > 0) {
                 updates += s.bandVoxels;
                 stepSeconds += s.seconds;
@@ -108,6 +115,9 @@ Row runOurs(const std::string& sceneSpec, const std::string& method, int iterati
     row.updatesPerSecond = r.seconds > 0 ? double(updates) / r.seconds : 0.0;
     row.rmsErrorVoxels = levelset::shapeError(e->grid(), truth).rmsVoxels;
     row.renormFraction = r.seconds > 0 ? renormSeconds / r.seconds : 0.0;
+    row.energy = r.last.energy;
+    row.renormEvery = p.renormEvery;
+    row.renormalisations = renormalisations;
     row.bandVoxels = r.last.bandVoxels;
     row.status = levelset::runStatusName(r.status);
     return row;
@@ -370,12 +380,14 @@ std::string csvText(const std::vector<Row>& rows) {
     std::ostringstream o;
     o << std::setprecision(6)
       << "scene,method,iterations,time,ms_per_iteration,band_voxel_updates_per_second,"
-         "rms_error_voxels,renorm_fraction,band_voxels,status,paired_with,itk_over_ours_ms\n";
+         "rms_error_voxels,renorm_fraction,band_voxels,status,paired_with,itk_over_ours_ms,"
+         "energy,renorm_every,renormalisations\n";
     for (const Row& r : rows) {
         o << '"' << r.scene << "\"," << r.method << ',' << r.iterations << ',' << r.time << ','
           << r.msPerIteration << ',' << r.updatesPerSecond << ',' << r.rmsErrorVoxels << ','
           << num(r.renormFraction) << ',' << r.bandVoxels << ',' << r.status << ','
-          << r.pairedWith << ',' << num(r.itkOverOursMs) << '\n';
+          << r.pairedWith << ',' << num(r.itkOverOursMs) << ',' << num(r.energy) << ','
+          << r.renormEvery << ',' << r.renormalisations << '\n';
     }
     return o.str();
 }
@@ -445,6 +457,10 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                       << r.rmsErrorVoxels << " vox  band " << r.bandVoxels;
             if (std::isfinite(r.renormFraction)) {
                 std::cout << "  renorm " << std::setprecision(0) << 100 * r.renormFraction << "%";
+            }
+            if (r.renormEvery > 0) {
+                std::cout << "  E " << std::setprecision(1) << r.energy << "  renorms "
+                          << r.renormalisations;
             }
             if (!r.pairedWith.empty()) {
                 std::cout << "  it " << r.iterations << "  " << std::setprecision(2)
@@ -535,6 +551,29 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     f << "sphere,voxels=" << o.voxels / 2 << ",noise=" << o.noise;
     show(runOurs(f.str(), "fourth", o.iterations, 0.9, kRenorm, threaded));
 
+    // 5. Speed against accuracy of the renormalisation cadence (iso and aniso, noisy sphere
+    //    and csg): error and energy after n and 2n iterations for renormEvery 1, 2, 4, 8.
+    nlohmann::json cadence = nlohmann::json::array();
+    for (const char* name : {"sphere", "csg"}) {
+        std::ostringstream spec;
+        spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
+        for (const char* method : {"iso", "aniso"}) {
+            for (int n : {o.iterations, 2 * o.iterations}) {
+                for (int k : {1, 2, 4, 8}) {
+                    Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr, k);
+                    r.method = std::string(method) + "/renorm-every=" + std::to_string(k);
+                    show(r);
+                    cadence.push_back({{"scene", spec.str()}, {"method", method},
+                                       {"renorm_every", k}, {"iterations", n},
+                                       {"ms_per_iteration", r.msPerIteration},
+                                       {"rms_error_voxels", r.rmsErrorVoxels},
+                                       {"energy", r.energy},
+                                       {"renormalisations", r.renormalisations}});
+                }
+            }
+        }
+    }
+
     const double ratio2 = ours2.msPerIteration / vdb.msPerIteration;
     const double ratio3 = ours3.msPerIteration / vdb.msPerIteration;
     const double scaling = rHi.msPerIteration / rLo.msPerIteration;
@@ -575,6 +614,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     res["mcf_vs_openvdb_ratio_default_renorm"] = ratio2;
     res["iso_resolution_doubling_cost"] = scaling;
     res["iso_ms_per_iteration_radius40"] = oursIso.msPerIteration;
+    res["renorm_cadence"] = cadence;
     res["itk_available"] = haveItk;
     if (!haveItk) {
         res["itk_reason"] = o.noItk ? "--no-itk" : "curvflow-itk-smooth not found (ITK 5.2 absent at build time?)";
