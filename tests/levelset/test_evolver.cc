@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
 #include "levelset/evolver.h"
 #include "levelset/narrow_band.h"
@@ -299,26 +300,6 @@ TEST(Evolver, ConfigurationErrorsAndBand) {
     }
 }
 
-TEST(Evolver, ThreadCountDoesNotChangeTheResult) {
-    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
-        EvolverParams serial;
-        serial.threaded = false;
-        auto a = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=9"));
-        auto b = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=9"), serial);
-        for (int i = 0; i < 3; ++i) {
-            const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
-            EXPECT_EQ(sa.energy, sb.energy);
-            EXPECT_EQ(sa.rmsChangeVoxels, sb.rmsChangeVoxels);
-        }
-        ASSERT_EQ(a->grid().activeVoxelCount(), b->grid().activeVoxelCount());
-        auto acc = b->grid().getConstAccessor();
-        std::size_t differ = 0;
-        for (auto it = a->grid().cbeginValueOn(); it; ++it)
-            differ += (*it != acc.getValue(it.getCoord()));
-        EXPECT_EQ(differ, 0u) << m;
-    }
-}
-
 namespace {
 /// Number of active voxels whose values differ between two level sets (and topology).
 std::size_t differingVoxels(const openvdb::FloatGrid& a, const openvdb::FloatGrid& b) {
@@ -331,21 +312,35 @@ std::size_t differingVoxels(const openvdb::FloatGrid& a, const openvdb::FloatGri
     }
     return differ;
 }
-}  // namespace
 
-TEST(Evolver, VectorizedAndScalarNormalDiffusionGiveTheSameBits) {
-    // The AVX2 kernel avoids FMA so that each rounding is the scalar one.
+/// Three steps of iso and aniso on `scene` with the default parameters and with `other`:
+/// the same statistics and the same grid, bit for bit.
+void expectSameBits(const std::string& scene, const EvolverParams& other) {
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
-        EvolverParams scalar;
-        scalar.vectorized = false;
-        auto a = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=3"));
-        auto b = makeEvolver(m, makeScene("csg,voxels=24,noise=0.5,seed=3"), scalar);
+        auto a = makeEvolver(m, makeScene(scene));
+        auto b = makeEvolver(m, makeScene(scene), other);
         for (int i = 0; i < 3; ++i) {
             const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
             EXPECT_EQ(sa.energy, sb.energy) << m;
+            EXPECT_EQ(sa.rmsChangeVoxels, sb.rmsChangeVoxels) << m;
         }
         EXPECT_EQ(differingVoxels(a->grid(), b->grid()), 0u) << m;
     }
+}
+}  // namespace
+
+TEST(Evolver, ThreadCountDoesNotChangeTheResult) {
+    EvolverParams serial;
+    serial.threaded = false;
+    expectSameBits("csg,voxels=24,noise=0.5,seed=9", serial);
+}
+
+TEST(Evolver, VectorizedAndScalarNormalDiffusionGiveTheSameBits) {
+    // The AVX2 kernel avoids FMA so that each rounding is the scalar one.
+    if (!cpuHasAvx2Fma()) GTEST_SKIP() << "no AVX2 on this CPU: only the scalar kernel runs";
+    EvolverParams scalar;
+    scalar.vectorized = false;
+    expectSameBits("csg,voxels=24,noise=0.5,seed=3", scalar);
 }
 
 TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) {
