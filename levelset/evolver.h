@@ -17,7 +17,10 @@
 ///            dphi/dt = |grad phi| (div(grad phi/|grad phi|) - div N); keep phi a distance.
 /// - "aniso"  the same with an edge-stopping (Perona-Malik) conductance on the normals'
 ///            variation, g = exp(-(|grad N| dx)^2 / (2 mu^2)), measured on a regularised
-///            normal field, so strong creases survive while noise goes.
+///            normal field, so strong creases survive while noise goes. Within 1.5 voxels of
+///            the interface its refit force also gets g (kappa_c - div N0), kappa_c the
+///            compact (staggered) curvature of phi: it damps the odd-even ripple of phi that
+///            central differences cannot see (README, *Methods*).
 /// - "fourth" direct explicit fourth-order flow dphi/dt = -|grad phi| Laplacian(kappa);
 ///            stable only for dt below ~dx^4 / 48: a baseline meant to fail past its bound.
 ///

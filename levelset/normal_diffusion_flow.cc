@@ -11,7 +11,8 @@
 ///      rather than the noise;
 ///   3. refit phi: dphi/dt = |grad phi| (kappa - div N), with kappa = div N0 by the same
 ///      central differences as div N: wherever the processing left the normals alone (a clean
-///      sphere, a kept crease) the force is exactly zero;
+///      sphere, a kept crease) the force is exactly zero. "aniso" adds an odd-even damping
+///      term g (kappa_c - div N0) within 1.5 voxels of the interface (compactCurvature);
 ///   4. the base class renormalises phi and rebuilds the band (LevelSetTracker) after every
 ///      EvolverParams::renormEvery-th iteration, and sooner when the interface has moved
 ///      towards the band's edge (renormalizationDue()).
@@ -66,6 +67,12 @@ constexpr float kInnerBand = 3.5f;
 /// voxels sit at halfWidth - 1 or further, so the interface has moved half a voxel towards
 /// the edge since.
 constexpr float kEdgeMargin = 1.5f;
+
+/// "aniso" adds g (kappa_c - div N0) to the refit force where |phi| < kRippleBand voxels
+/// (see compactCurvature). Farther out the term fought the tracker: with renormalisation every
+/// 4th step the energy then jumped by 0.04-0.3 % at each renormalisation; within 1.5 voxels
+/// it is monotone.
+constexpr double kRippleBand = 1.5;
 
 /// Run body(begin, end) over blocks of [0, n).
 template <class BodyT>
@@ -427,6 +434,60 @@ void divergence(const InnerBand& inner, const NormalField& normals, double dx, b
     });
 }
 
+/// kappa = div(grad phi / |grad phi|) (1/world units) on the inner band by the compact
+/// (staggered) scheme: sum over axes of n_a(i + 1/2) - n_a(i - 1/2), with the face normals
+/// n_a(i + 1/2) = D+_a phi / |grad phi|_face, where |grad phi|_face combines D+_a phi with the
+/// mean of the other central derivatives at the face's two voxels. A face with a missing
+/// voxel contributes the central normal of the voxel itself. `grad` is scratch.
+///
+/// Why: N0 and both divergences of the refit are central differences, which are blind to an
+/// odd-even (+-A checkerboard) ripple of phi along an axis. Such a ripple then survives any
+/// number of iterations (0.034 voxel at iteration 10 and 0.037 at 40 on the crease scene's
+/// faces) and shows as a stripe texture in total curvature. kappa_c - div N0 is ~0 on smooth
+/// surfaces and large on the ripple; "aniso" adds it, times its conductance g so that kept
+/// creases keep a zero force. Ripple at iteration 40: 0.005 voxel.
+void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
+                      std::vector<openvdb::Vec3d>& grad, std::vector<float>& kappa) {
+    grad.resize(band.size());
+    forEachBlock(band.size(), threaded, [&](std::size_t b, std::size_t e) {
+        for (std::size_t i = b; i < e; ++i) grad[i] = band.gradient(std::int32_t(i));
+    });
+    kappa.resize(inner.size());
+    const double invDx = 1.0 / dx;
+    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
+        for (std::size_t k = b; k < e; ++k) {
+            const std::int32_t i = inner.full[k];
+            const Neighbours& v = band.nb[std::size_t(i)];
+            const openvdb::Vec3d& gi = grad[std::size_t(i)];
+            const double gl = gi.length();
+            double sum = 0.0;
+            for (int a = 0; a < 3; ++a) {
+                const double central = gl > 0.0 ? gi[a] / gl : 0.0;
+                double face[2];
+                for (int s = 0; s < 2; ++s) {
+                    const std::int32_t j = v[std::size_t(2 * a + s)];
+                    if (j == i) {
+                        face[s] = central;
+                        continue;
+                    }
+                    const openvdb::Vec3d& gj = grad[std::size_t(j)];
+                    const double d = s ? double(band.phi[std::size_t(j)]) - band.phi[std::size_t(i)]
+                                       : double(band.phi[std::size_t(i)]) - band.phi[std::size_t(j)];
+                    double len2 = d * d;
+                    for (int c = 0; c < 3; ++c) {
+                        if (c == a) continue;
+                        const double t = 0.5 * (gi[c] + gj[c]);
+                        len2 += t * t;
+                    }
+                    face[s] = len2 > 0.0 ? d / std::sqrt(len2) : 0.0;
+                }
+                sum += face[1] - face[0];
+            }
+            kappa[k] = float(sum * invDx);
+        }
+    });
+}
+
 class NormalDiffusionFlow final : public Evolver {
 public:
     NormalDiffusionFlow(openvdb::FloatGrid::Ptr phi, const EvolverParams& p, bool anisotropic)
@@ -479,10 +540,17 @@ protected:
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
             divergence(mInner, mN0, dx, threaded, mDivNow);
+            if (mAnisotropic) compactCurvature(mBand, mInner, dx, threaded, mGrad, mKappaC);
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 for (std::size_t i = b; i < e; ++i) {
-                    mIncrement[i] = float(dt * double(mNormGrad[i]) *
-                                          (double(mDivNow[i]) - double(mDivTarget[i])));
+                    double force = double(mDivNow[i]) - double(mDivTarget[i]);
+                    if (mAnisotropic) {  // odd-even damping, near the interface, edge-stopped
+                        const float p = mBand.phi[std::size_t(mInner.full[i])];
+                        if (std::abs(p) < kRippleBand * dx) {
+                            force += double(mG[i]) * (double(mKappaC[i]) - double(mDivNow[i]));
+                        }
+                    }
+                    mIncrement[i] = float(dt * double(mNormGrad[i]) * force);
                 }
             });
             // Apply (serially: cheap, and the sums are then in a fixed order).
@@ -527,6 +595,8 @@ private:
     InnerBand mInner;
     NormalField mN0, mNormals, mRegularised, mScratch;
     std::vector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
+    std::vector<openvdb::Vec3d> mGrad;
+    std::vector<float> mKappaC;
 };
 }  // namespace
 

@@ -135,16 +135,21 @@ TEST(MeanCurvatureFlow, SphereFollowsRSquaredLawAndConvergesInDx) {
 }
 
 TEST(IsotropicFlow, CleanSphereStaysWhereItIs) {
-    auto e = makeEvolver("iso", makeScene("sphere,voxels=32"));
-    const double dx = e->grid().voxelSize()[0];
-    const double r0 = meanRadius(e->grid());
-    StopRules rules;
-    rules.maxIterations = 100;
-    const RunResult r = run(*e, rules);
-    ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
-    const double drift = std::abs(meanRadius(e->grid()) - r0) / dx;
-    std::printf("[iso clean sphere] radius drift %.4f voxels over 100 iterations\n", drift);
-    EXPECT_LT(drift, 0.05);
+    // Also "aniso": its odd-even damping term (compact minus central curvature) is O(dx^2) on
+    // a smooth surface, not zero, so it may drift a little more.
+    for (const char* method : {"iso", "aniso"}) {
+        auto e = makeEvolver(method, makeScene("sphere,voxels=32"));
+        const double dx = e->grid().voxelSize()[0];
+        const double r0 = meanRadius(e->grid());
+        StopRules rules;
+        rules.maxIterations = 100;
+        const RunResult r = run(*e, rules);
+        ASSERT_EQ(r.status, RunStatus::Ok) << r.reason;
+        const double drift = std::abs(meanRadius(e->grid()) - r0) / dx;
+        std::printf("[%s clean sphere] radius drift %.4f voxels over 100 iterations\n", method,
+                    drift);
+        EXPECT_LT(drift, 0.05) << method;
+    }
 }
 
 TEST(IsotropicFlow, NoisySphereBecomesASphereAndEnergyNeverIncreases) {
@@ -409,4 +414,57 @@ TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
         }
         EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u) << m;
     }
+}
+
+namespace {
+/// Odd-even amplitude (voxels) of the zero crossing along x on the csg's top face z = 0.55,
+/// on the row y = 0.3 between the box edge and the cylinder: mean of (-1)^i (z_i - mean z).
+double topFaceRipple(const openvdb::FloatGrid& phi) {
+    auto acc = phi.getConstAccessor();
+    const openvdb::Coord c = openvdb::Coord::round(phi.worldToIndex(openvdb::Vec3d(-0.6, 0.3, 0.55)));
+    const int n = int(std::lround(0.45 / phi.voxelSize()[0]));  // x in [-0.825, -0.375]
+    std::vector<double> z;
+    for (int i = -n / 2; i < n - n / 2; ++i) {
+        for (int k = c.z() - 3; k < c.z() + 3; ++k) {
+            const float a = acc.getValue({c.x() + i, c.y(), k});
+            const float b = acc.getValue({c.x() + i, c.y(), k + 1});
+            if ((a < 0.f) != (b < 0.f)) {
+                z.push_back(k + a / (a - b));
+                break;
+            }
+        }
+    }
+    EXPECT_EQ(int(z.size()), n);
+    double mean = 0.0, alt = 0.0;
+    for (double v : z) mean += v / double(z.size());
+    for (std::size_t i = 0; i < z.size(); ++i) alt += (i % 2 ? -1.0 : 1.0) * (z[i] - mean);
+    return std::abs(alt) / double(z.size());
+}
+}  // namespace
+
+TEST(AnisotropicFlow, DampsTheOddEvenRippleCentralDifferencesCannotSee) {
+    // A +-0.1 voxel checkerboard along x on the clean csg: N0 and div N by central differences
+    // do not see it. "aniso" adds g (kappa_c - div N0) and removes it; "iso" (without that term)
+    // keeps it.
+    auto rippled = [] {
+        openvdb::FloatGrid::Ptr g = makeScene("csg,voxels=40");
+        const float a = 0.1f * float(g->voxelSize()[0]);
+        for (auto it = g->beginValueOn(); it; ++it) it.setValue(*it + (it.getCoord().x() % 2 ? a : -a));
+        return g;
+    };
+    const double before = topFaceRipple(*rippled());
+    double after[2];
+    const char* methods[2] = {"iso", "aniso"};
+    for (int m = 0; m < 2; ++m) {
+        auto e = makeEvolver(methods[m], rippled());
+        StopRules rules;
+        rules.maxIterations = 20;
+        ASSERT_EQ(run(*e, rules).status, RunStatus::Ok);
+        after[m] = topFaceRipple(e->grid());
+    }
+    std::printf("[csg ripple] odd-even amplitude %.4f voxels -> %.4f (iso), %.4f (aniso) in 20 "
+                "iterations\n", before, after[0], after[1]);
+    EXPECT_GT(before, 0.05);
+    EXPECT_LT(after[1], 0.2 * before);
+    EXPECT_GT(after[0], 0.5 * before) << "iso has no odd-even damping (README, Methods)";
 }
