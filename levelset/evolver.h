@@ -114,7 +114,8 @@ public:
     double dt() const { return mParams.dtFactor * stableDt(); }
 
     /// @brief Advance phi by one iteration of time step `dt` (world units^2), renormalise
-    /// it to a signed distance and rebuild the band, then measure.
+    /// it to a signed distance and rebuild the band when due (every step for "mcf" and
+    /// "fourth"; EvolverParams::renormEvery for "iso" and "aniso"), then measure.
     /// @return the statistics of the new state. Never throws on numerical trouble: NaN/Inf
     /// show as `finite == false` (phi is then left as it is).
     StepStats step(double dt);
@@ -124,6 +125,9 @@ public:
 
     /// @brief The level set now (const: observers never modify it).
     const openvdb::FloatGrid& grid() const { return *mGrid; }
+    /// @brief The grid itself. Between steps it must not be changed except through the
+    /// evolver: "iso" and "aniso" keep addresses into its leaf buffers until the next
+    /// renormalisation (values are re-read every step; a changed topology is not allowed).
     openvdb::FloatGrid::Ptr gridPtr() const { return mGrid; }
 
     const EvolverParams& params() const { return mParams; }
