@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "curvature/util/atomic_file.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <array>
@@ -10,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <vector>
 
 #include "curvature/util/error.h"
 
@@ -54,6 +56,31 @@ void writeAtomically(const fs::path& path, const std::function<void(const fs::pa
         fs::remove(tmp, ec);
         throw;
     }
+}
+
+std::size_t removeStaleTemporaries(const fs::path& dir) {
+    std::error_code ec;
+    std::vector<fs::path> stale;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+        // ".NAME.tmp.PID.N": parse PID and N from the end, so that NAME may hold dots
+        const std::string name = e.path().filename().string();
+        const std::size_t lastDot = name.rfind('.');
+        if (name.size() < 2 || name[0] != '.' || lastDot == std::string::npos || lastDot == 0) continue;
+        const std::size_t pidDot = name.rfind('.', lastDot - 1);
+        if (pidDot == std::string::npos || pidDot < 5) continue;
+        const std::string counter = name.substr(lastDot + 1), pid = name.substr(pidDot + 1, lastDot - pidDot - 1);
+        const auto digits = [](const std::string& t) {
+            return !t.empty() && t.size() < 10 && t.find_first_not_of("0123456789") == std::string::npos;
+        };
+        if (!digits(counter) || !digits(pid) || name.compare(pidDot - 4, 4, ".tmp") != 0) continue;
+        const pid_t writer = static_cast<pid_t>(std::stol(pid));
+        // kill(pid, 0) probes without signalling; EPERM means alive under another user
+        if (writer == ::getpid() || ::kill(writer, 0) == 0 || errno == EPERM) continue;
+        stale.push_back(e.path());
+    }
+    std::size_t removed = 0;
+    for (const auto& p : stale) removed += fs::remove(p, ec) ? 1 : 0;
+    return removed;
 }
 
 void writeFileAtomically(const fs::path& path, const std::string& contents) {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <filesystem>
+#include <cstddef>
 #include <functional>
 #include <string>
 
@@ -16,6 +17,13 @@ namespace curvflow {
 /// @throw IoError when the folder is missing or unwritable, or the rename fails.
 void writeAtomically(const std::filesystem::path& path,
                      const std::function<void(const std::filesystem::path& tmpPath)>& write);
+
+/// @brief Remove the temporaries that writeAtomically left in `dir` for writers that no
+/// longer run: a process killed mid-write (SIGKILL, power loss) cannot clean up after itself.
+/// Only names of writeAtomically's own form (`.NAME.tmp.PID.N`) whose PID is not a live
+/// process are removed; the temporaries of a live writer and every other file stay.
+/// @return how many were removed (a missing `dir` removes none).
+std::size_t removeStaleTemporaries(const std::filesystem::path& dir);
 
 /// @brief Write `contents` (text or bytes) to `path` atomically. @throw IoError
 void writeFileAtomically(const std::filesystem::path& path, const std::string& contents);

@@ -272,6 +272,8 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         rows.resize(static_cast<std::size_t>(k) + 1);
         removeAfter(framesDir, k);
         removeAfter(snapshotsDir, k);
+        // a killed run can leave a half-written frame or snapshot under its temporary name
+        for (const fs::path& d : {outDir, framesDir, snapshotsDir}) removeStaleTemporaries(d);
         writeFileAtomically(outDir / "stats.csv", csvText(rows));
         // the camera above was framed on the input, exactly as in the first run
         evolver = levelset::makeEvolver(o.method, snap, params);

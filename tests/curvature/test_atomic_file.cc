@@ -3,10 +3,13 @@
 /// @brief Output files appear whole or not at all; checksums match FIPS 180-4 test vectors.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
@@ -106,5 +109,29 @@ TEST(AtomicFile, UnwritableFolderIsAnIoError) {
     EXPECT_THROW(writeFileAtomically(dir / "out.txt", "x"), IoError);
     EXPECT_FALSE(fs::exists(dir / "out.txt"));
     ::chmod(dir.c_str(), 0755);
+    fs::remove_all(dir);
+}
+
+TEST(AtomicFile, StaleTemporariesOfDeadWritersAreRemovedAndNothingElse) {
+    const fs::path dir = freshDir("stale");
+    // a writer that has exited: its pid is free (reaped), as after a SIGKILL mid-write
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) ::_exit(0);
+    int status = 0;
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    const std::string dead = std::to_string(child), alive = std::to_string(::getpid());
+    const std::vector<std::string> stale = {".0005.png.tmp." + dead + ".18",
+                                            ".stats.csv.tmp." + dead + ".0"};
+    const std::vector<std::string> kept = {
+        ".0006.png.tmp." + alive + ".2",  // this process is writing it
+        ".0007.png.tmp.1.0",              // pid 1 is alive
+        "0005.png", ".hidden", ".x.tmp.12ab.3", ".y.tmp..3", "z.tmp." + dead + ".1"};
+    for (const auto& n : stale) std::ofstream(dir / n) << "half";
+    for (const auto& n : kept) std::ofstream(dir / n) << "keep";
+    EXPECT_EQ(removeStaleTemporaries(dir), stale.size());
+    for (const auto& n : stale) EXPECT_FALSE(fs::exists(dir / n)) << n;
+    for (const auto& n : kept) EXPECT_TRUE(fs::exists(dir / n)) << n;
+    EXPECT_EQ(removeStaleTemporaries(dir / "missing"), 0u);
     fs::remove_all(dir);
 }

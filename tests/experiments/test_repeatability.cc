@@ -148,9 +148,14 @@ TEST(Resume, KilledCreaseRunResumesToTheUninterruptedResult) {
     const std::string cmd = "( " + curvflowBinary() + " --quiet " + args + cut.string() +
                             " & pid=$!; i=0; while [ \"$(cat " + (cut / "stats.csv").string() +
                             " 2>/dev/null | wc -l)\" -lt 6 ] && [ $i -lt 3000 ]; do sleep 0.01; "
-                            "i=$((i+1)); done; kill -KILL $pid; wait $pid; echo exit=$? )";
+                            "i=$((i+1)); done; kill -KILL $pid; wait $pid; echo exit=$? pid=$pid )";
     const auto killed = runCommand(cmd);
     ASSERT_NE(killed.out.find("exit=137"), std::string::npos) << killed.out << killed.err;
+    // whether the kill caught a write half-way is luck; make sure one such temporary exists
+    const std::string pid = killed.out.substr(killed.out.find("pid=") + 4);
+    const std::string writer = pid.substr(0, pid.find_first_not_of("0123456789"));
+    std::ofstream(cut / "frames" / (".0004.png.tmp." + writer + ".99")) << "half a frame";
+    std::ofstream(cut / "snapshots" / (".0003.vdb.tmp." + writer + ".98")) << "half a grid";
     const nlohmann::json record = nlohmann::json::parse(slurp(cut / "manifest.json"));
     EXPECT_EQ(record["status"], "running") << "a killed run says it did not finish";
 
@@ -159,6 +164,7 @@ TEST(Resume, KilledCreaseRunResumesToTheUninterruptedResult) {
     expectSameCreaseRun(full, cut);
     EXPECT_EQ(experiments::readCsv(cut / "stats.csv").rows.size(), 11u) << "no duplicated rows";
     expectSameGrid(full / "snapshots" / "0010.vdb", cut / "snapshots" / "0010.vdb");
+    EXPECT_EQ(filesIn(full / "snapshots"), filesIn(cut / "snapshots")) << "no stale temporaries";
     const nlohmann::json done = nlohmann::json::parse(slurp(cut / "manifest.json"));
     EXPECT_EQ(done["status"], "ok");
     EXPECT_GE(done["parameters"]["resumed_from_iteration"].get<int>(), 3);
