@@ -54,6 +54,11 @@ add_library(curvflow_curvature STATIC ${CURVATURE_SOURCES})
 target_include_directories(curvflow_curvature PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(curvflow_curvature PUBLIC OpenVDB::openvdb TBB::tbb Eigen3::Eigen Imath::Imath
   PRIVATE ZLIB::ZLIB)
+# The batched curvature evaluation vectorizes its square roots only when sqrt need not set
+# errno (the values are the same: sqrt is correctly rounded either way), and gives the scalar
+# path's bits only without fused multiply-adds (which -DCURVFLOW_NATIVE=ON would allow).
+set_source_files_properties(curvature/measure.cc PROPERTIES COMPILE_OPTIONS
+  "-fno-math-errno;-ffp-contract=off")
 
 # A module still without sources compiles one empty file, so the target graph stays whole.
 file(WRITE ${CMAKE_BINARY_DIR}/generated/empty_module.cc "")

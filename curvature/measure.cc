@@ -6,6 +6,7 @@
 
 #include <cmath>
 
+#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
 
 namespace curvflow::curvature {
@@ -182,6 +183,92 @@ void putSym(double* p, const Eigen::Matrix3d& M) {
     p[3] = M(1, 1); p[4] = M(1, 2); p[5] = M(2, 2);
 }
 void putVec(double* p, const Eigen::Vector3d& v) { p[0] = v[0]; p[1] = v[1]; p[2] = v[2]; }
+
+// V4 values are passed only between functions of this file, always inlined into their one
+// caller, so no ABI between differently compiled functions is involved. (GCC reports -Wpsabi
+// at the end of the translation unit, so it is silenced for the rest of the file.)
+#pragma GCC diagnostic ignored "-Wpsabi"
+/// Four doubles in one vector (GCC/Clang vector extension: + - * / act lane by lane).
+typedef double V4 __attribute__((vector_size(32)));
+inline double sqrtOf(double x) { return std::sqrt(x); }
+__attribute__((always_inline)) inline V4 sqrtOf(V4 x) {
+    const V4 r = {std::sqrt(x[0]), std::sqrt(x[1]), std::sqrt(x[2]), std::sqrt(x[3])};
+    return r;
+}
+
+template <class T>
+struct Core {
+    T gm, n[3], flow, G[6], k1, k2, F2;
+};
+constexpr int kSym[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+
+/// The curvature arithmetic of evaluate(), one definition for one sample (T = double) and for
+/// four side by side (T = V4, lane by lane), so that the scalar and the batched paths give
+/// the same bits: every step is a correctly rounded IEEE multiply, add, divide or square
+/// root in one fixed order, and this file is compiled with -ffp-contract=off (no fused
+/// multiply-adds in one path and not the other). Symmetric matrices are stored xx, xy, xz,
+/// yy, yz, zz.
+///
+/// It is written with the unnormalised g and 1/|g|^2, so the two square roots (|g| and the
+/// curvature discriminant) are not chained: the evaluation is latency-bound, and this
+/// shortens its critical path by one sqrt and one division.
+template <class T>
+__attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const T (&h)[6],
+                                                         double s, Core<T>& out) {
+    const T g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+    const T gm = sqrtOf(g2);
+    const T invMag = 1.0 / gm;
+    const T q = s * invMag;  // n = s g/|g|, G = s P H P/|g|
+    out.gm = gm;
+    for (int i = 0; i < 3; ++i) out.n[i] = q * g[i];
+    const T inv2 = 1.0 / g2;
+    T hg[3];  // H g, shared by the flowline and geometry-tensor terms
+    for (int i = 0; i < 3; ++i) {
+        hg[i] = h[kSym[i][0]] * g[0] + h[kSym[i][1]] * g[1] + h[kSym[i][2]] * g[2];
+    }
+    const T gHg = (g[0] * hg[0] + g[1] * hg[1] + g[2] * hg[2]) * inv2;
+    // flowline: |P H n| / |g| = |P H g| / |g|^2   (Sec. 7)
+    const T r0 = hg[0] - g[0] * gHg, r1 = hg[1] - g[1] * gHg, r2 = hg[2] - g[2] * gHg;
+    out.flow = sqrtOf(r0 * r0 + r1 * r1 + r2 * r2) * inv2;
+    // P H P with P = I - g g^T/|g|^2, expanded (exactly symmetric):
+    //   P H P = H - (g (Hg)^T + (Hg) g^T)/|g|^2 + (g.Hg/|g|^2) g g^T/|g|^2
+    T P[6];
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) {
+            P[kSym[i][j]] = h[kSym[i][j]] - (g[i] * hg[j] + hg[i] * g[j] - gHg * g[i] * g[j]) * inv2;
+        }
+    }
+    const T trP = P[0] + P[3] + P[5];
+    const T f2P = P[0] * P[0] + P[3] * P[3] + P[5] * P[5] + 2.0 * (P[1] * P[1] + P[2] * P[2] + P[4] * P[4]);
+    for (int k = 0; k < 6; ++k) out.G[k] = q * P[k];
+    const T T_ = q * trP;
+    out.F2 = f2P * invMag * invMag;
+    // (k1 - k2)^2 = 2 |G|^2 - tr(G)^2 cancels catastrophically near umbilics (k1 = k2: a
+    // sphere gives |k1 - k2| ~ 1e-8 k from round-off). The same quantity as a sum of
+    // squares does not: with D = PHP - (tr/2) P (the traceless tangential part), 2 |D|^2.
+    T d2{};
+    const T half = 0.5 * trP;
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) {
+            const T D = P[kSym[i][j]] - half * ((i == j ? 1.0 : 0.0) - g[i] * g[j] * inv2);
+            d2 += (i == j ? 1.0 : 2.0) * D * D;
+        }
+    }
+    const T root = sqrtOf(2.0 * d2) * invMag;
+    out.k1 = 0.5 * (T_ + root);
+    out.k2 = 0.5 * (T_ - root);
+}
+
+void curvatureCore4Plain(const V4 (&g)[3], const V4 (&h)[6], double s, Core<V4>& out) {
+    curvatureCore<V4>(g, h, s, out);
+}
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+__attribute__((target("avx2"))) void curvatureCore4Avx2(const V4 (&g)[3], const V4 (&h)[6],
+                                                        double s, Core<V4>& out) {
+    curvatureCore<V4>(g, h, s, out);
+}
+#endif
+
 }  // namespace
 
 MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside inside,
@@ -194,7 +281,7 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
     if (set.contains(Measure::Gradient)) putVec(v + componentOffset(Measure::Gradient), sample.gradient);
     if (set.contains(Measure::Hessian)) putSym(v + componentOffset(Measure::Hessian), sample.hessian);
     const Eigen::Vector3d& g = sample.gradient;
-    const double g2 = g.squaredNorm();
+    const double g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];  // as in curvatureCore
     const double gradMag = std::sqrt(g2);
     if (set.contains(Measure::GradMag)) v[componentOffset(Measure::GradMag)] = gradMag;
     if (!set.contains(Measure::Normal)) return out;
@@ -203,82 +290,142 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
         return out;
     }
     const double s = static_cast<double>(static_cast<int>(inside));
-    const double invMag = 1.0 / gradMag;
-    const Eigen::Vector3d n = (s * invMag) * g;  // n = s g/|g|
+    const double q = s * (1.0 / gradMag);
+    const Eigen::Vector3d n(q * g[0], q * g[1], q * g[2]);  // n = s g/|g|, as in curvatureCore
     putVec(v + componentOffset(Measure::Normal), n);
     if (set.contains(Measure::NdotV)) {
         const double vn = view.norm();
         v[componentOffset(Measure::NdotV)] = vn > 0.0 ? n.dot(view) / vn : 0.0;
     }
     if (set.maxNeed() != Need::Hessian || !sample.hessian.allFinite()) return out;
-    // Everything below is written with the unnormalised g and 1/|g|^2, so the two square
-    // roots (|g| and the curvature discriminant) are not chained: the evaluation is
-    // latency-bound, and this shortens its critical path by one sqrt and one division.
-    const Eigen::Matrix3d& H = sample.hessian;
-    const double inv2 = 1.0 / g2;
-    const Eigen::Vector3d hg = H * g;  // H g, shared by the flowline and geometry-tensor terms
-    const double gHg = g.dot(hg) * inv2;
-    if (set.contains(Measure::Flowline)) {
-        // |P H n| / |g| = |P H g| / |g|^2   (Sec. 7)
-        v[componentOffset(Measure::Flowline)] = (hg - g * gHg).norm() * inv2;
+    double gs[3], hs[6];
+    for (int i = 0; i < 3; ++i) gs[i] = g[i];
+    for (int i = 0; i < 3; ++i) {
+        for (int j = i; j < 3; ++j) hs[kSym[i][j]] = sample.hessian(i, j);
     }
+    Core<double> c;
+    curvatureCore<double>(gs, hs, s, c);
+    if (set.contains(Measure::Flowline)) v[componentOffset(Measure::Flowline)] = c.flow;
     if (!set.contains(Measure::GeometryTensor)) return out;
-    // P H P with P = I - g g^T/|g|^2, expanded (exactly symmetric, 36 multiply-adds):
-    //   P H P = H - (g (Hg)^T + (Hg) g^T)/|g|^2 + (g.Hg/|g|^2) g g^T/|g|^2,
-    // and G = s P H P/|g|: trace and Frobenius norm of G follow from those of P H P.
-    Eigen::Matrix3d PHP;
-    for (int i = 0; i < 3; ++i) {
-        for (int j = i; j < 3; ++j) {
-            PHP(i, j) = H(i, j) - (g[i] * hg[j] + hg[i] * g[j] - gHg * g[i] * g[j]) * inv2;
-            PHP(j, i) = PHP(i, j);
-        }
-    }
-    const double trP = PHP.trace(), f2P = PHP.squaredNorm();
-    const double q = s * invMag;
-    const Eigen::Matrix3d G = q * PHP;
-    putSym(v + componentOffset(Measure::GeometryTensor), G);
-    const double T = q * trP;
-    const double F2 = f2P * invMag * invMag;
-    // (k1 - k2)^2 = 2 |G|^2 - tr(G)^2 cancels catastrophically near umbilics (k1 = k2: a
-    // sphere gives |k1 - k2| ~ 1e-8 k from round-off). The same quantity as a sum of squares
-    // does not: with D = PHP - (tr/2) P (the traceless tangential part), 2 |D|^2 = that.
-    double d2 = 0.0;
-    const double half = 0.5 * trP;
-    for (int i = 0; i < 3; ++i) {
-        for (int j = i; j < 3; ++j) {
-            const double D = PHP(i, j) - half * ((i == j ? 1.0 : 0.0) - g[i] * g[j] * inv2);
-            d2 += (i == j ? 1.0 : 2.0) * D * D;
-        }
-    }
-    const double root = std::sqrt(2.0 * d2) * invMag;
-    const double k1 = 0.5 * (T + root), k2 = 0.5 * (T - root);
+    double* gt = v + componentOffset(Measure::GeometryTensor);
+    for (int k = 0; k < 6; ++k) gt[k] = c.G[k];
+    const double k1 = c.k1, k2 = c.k2;
     v[componentOffset(Measure::K1)] = k1;
     v[componentOffset(Measure::K2)] = k2;
     if (set.contains(Measure::Mean)) v[componentOffset(Measure::Mean)] = 0.5 * (k1 + k2);
     if (set.contains(Measure::Gauss)) v[componentOffset(Measure::Gauss)] = k1 * k2;
-    if (set.contains(Measure::Total)) v[componentOffset(Measure::Total)] = std::sqrt(F2);
+    if (set.contains(Measure::Total)) v[componentOffset(Measure::Total)] = std::sqrt(c.F2);
     if (set.contains(Measure::Curvedness)) {
         v[componentOffset(Measure::Curvedness)] = std::sqrt(0.5 * (k1 * k1 + k2 * k2));
     }
     if (set.contains(Measure::ShapeIndex) || set.contains(Measure::Dir1) ||
         set.contains(Measure::Dir2) || set.contains(Measure::View)) {
-        Curvature c;
-        c.valid = true;
-        c.gradMag = gradMag;
-        c.normal = n;
-        c.geometryTensor = G;
-        c.k1 = k1;
-        c.k2 = k2;
-        if (set.contains(Measure::ShapeIndex)) v[componentOffset(Measure::ShapeIndex)] = c.shapeIndex();
-        if (set.contains(Measure::View)) v[componentOffset(Measure::View)] = viewCurvature(c, view);
+        Curvature cv;
+        cv.valid = true;
+        cv.gradMag = gradMag;
+        cv.normal = n;
+        for (int i = 0; i < 3; ++i) {
+            for (int j = 0; j < 3; ++j) cv.geometryTensor(i, j) = c.G[kSym[i][j]];
+        }
+        cv.k1 = k1;
+        cv.k2 = k2;
+        if (set.contains(Measure::ShapeIndex)) v[componentOffset(Measure::ShapeIndex)] = cv.shapeIndex();
+        if (set.contains(Measure::View)) v[componentOffset(Measure::View)] = viewCurvature(cv, view);
         if (set.contains(Measure::Dir1) || set.contains(Measure::Dir2)) {
             Eigen::Vector3d d1, d2;
-            principalDirections(c, d1, d2);
+            principalDirections(cv, d1, d2);
             putVec(v + componentOffset(Measure::Dir1), d1);
             putVec(v + componentOffset(Measure::Dir2), d2);
         }
     }
     return out;
+}
+
+namespace {
+
+/// Whether evaluateRows can take the batched path for this set: curvature asked (so the
+/// normal and the Hessian are in the set), nothing that needs the view or an eigenvector.
+bool batchable(const MeasureSet& set) {
+    const std::uint32_t excluded = bit(Measure::View) | bit(Measure::NdotV) | bit(Measure::Dir1) |
+                                   bit(Measure::Dir2) | bit(Measure::ShapeIndex);
+    return (set.closedBits() & excluded) == 0 && set.maxNeed() == Need::Hessian &&
+           (set.contains(Measure::GeometryTensor) || set.contains(Measure::Flowline));
+}
+
+}  // namespace
+
+void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Inside inside,
+                  const Eigen::Vector3d& view, const EvaluateOptions& options,
+                  double* const* rows) {
+    const std::vector<Measure>& asked = set.askedList();
+    if (count != 4 || !batchable(set)) {
+        for (int l = 0; l < count; ++l) {
+            const MeasureValues mv = evaluate(samples[l], set, inside, view, options);
+            double* row = rows[l];
+            for (Measure m : asked) {
+                const double* c = mv.components(m);
+                for (int k = 0, nc = componentCount(m); k < nc; ++k) *row++ = c[k];
+            }
+            *row = static_cast<double>(mv.flags);
+        }
+        return;
+    }
+    V4 g[3], h[6];
+    for (int l = 0; l < 4; ++l) {
+        const Sample& sample = samples[l];
+        for (int i = 0; i < 3; ++i) g[i][l] = sample.gradient[i];
+        for (int i = 0; i < 3; ++i) {
+            for (int j = i; j < 3; ++j) h[kSym[i][j]][l] = sample.hessian(i, j);
+        }
+    }
+    Core<V4> c;
+    const double s = static_cast<double>(static_cast<int>(inside));
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+    static const bool avx2 = cpuHasAvx2Fma();
+    if (avx2) {
+        curvatureCore4Avx2(g, h, s, c);
+    } else {
+        curvatureCore4Plain(g, h, s, c);
+    }
+#else
+    curvatureCore4Plain(g, h, s, c);
+#endif
+    for (int l = 0; l < 4; ++l) {
+        const Sample& sample = samples[l];
+        const double gm = c.gm[l];
+        const bool normalOk = gm > options.gradientThreshold && std::isfinite(gm);
+        const bool curvOk = normalOk && sample.hessian.allFinite();
+        const double k1 = curvOk ? c.k1[l] : 0.0, k2 = curvOk ? c.k2[l] : 0.0;
+        double* row = rows[l];
+        for (Measure m : asked) {
+            switch (m) {
+                case Measure::Value: *row++ = sample.value; break;
+                case Measure::Gradient:
+                    for (int i = 0; i < 3; ++i) *row++ = sample.gradient[i];
+                    break;
+                case Measure::GradMag: *row++ = gm; break;
+                case Measure::Normal:
+                    for (int i = 0; i < 3; ++i) *row++ = normalOk ? c.n[i][l] : 0.0;
+                    break;
+                case Measure::Hessian:
+                    putSym(row, sample.hessian);
+                    row += 6;
+                    break;
+                case Measure::GeometryTensor:
+                    for (int k = 0; k < 6; ++k) *row++ = curvOk ? c.G[k][l] : 0.0;
+                    break;
+                case Measure::K1: *row++ = k1; break;
+                case Measure::K2: *row++ = k2; break;
+                case Measure::Mean: *row++ = 0.5 * (k1 + k2); break;
+                case Measure::Gauss: *row++ = k1 * k2; break;
+                case Measure::Total: *row++ = curvOk ? std::sqrt(c.F2[l]) : 0.0; break;
+                case Measure::Flowline: *row++ = curvOk ? c.flow[l] : 0.0; break;
+                case Measure::Curvedness: *row++ = std::sqrt(0.5 * (k1 * k1 + k2 * k2)); break;
+                default: *row++ = 0.0; break;  // not batchable: never reached
+            }
+        }
+        *row = static_cast<double>(sample.flags | (normalOk ? 0u : kSmallGradient));
+    }
 }
 
 std::vector<MeasureValues> measureAtPoints(const openvdb::FloatGrid& grid, const FilterSet& filters,

@@ -127,6 +127,15 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
                        const Eigen::Vector3d& view = Eigen::Vector3d(0, 0, 1),
                        const EvaluateOptions& options = {});
 
+/// @brief evaluate() of `count` samples into packed table rows: row l (rows[l]) gets the
+/// asked measures' components (askedList order), then the flags as a double, as
+/// measureTable writes them. The values are evaluate()'s, bit for bit. With count = 4 and a
+/// set asking curvature (and not kv, ndotv, the principal directions or the shape index),
+/// the four samples' arithmetic runs side by side (AVX2 vectors where the CPU has them).
+void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Inside inside,
+                  const Eigen::Vector3d& view, const EvaluateOptions& options,
+                  double* const* rows);
+
 /// @brief Probe and evaluate at many world points, in parallel (TBB; one probe per task), the
 /// results in the order of the points. Gradient threshold of options applies to probe and
 /// evaluate alike. @throw ConfigError as Probe's constructor

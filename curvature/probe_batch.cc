@@ -204,7 +204,6 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
     }
     const Need need = set.maxNeed();
     const std::size_t columns = static_cast<std::size_t>(tableColumns(set));
-    const std::vector<Measure>& asked = set.askedList();
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, grain),
                       [&](const tbb::blocked_range<std::size_t>& r) {
         Probe probe(grid, filters);
@@ -235,15 +234,9 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
                     index[g] = i;
                     samples[g] = p.atWorld(pointsWorld[i], need);
                 }
-                for (std::size_t g = 0; g < n; ++g) {
-                    const MeasureValues v = evaluate(samples[g], set, inside, view, options);
-                    double* row = table + index[g] * columns;
-                    for (Measure m : asked) {
-                        const double* c = v.components(m);
-                        for (int c2 = 0, nc = componentCount(m); c2 < nc; ++c2) *row++ = c[c2];
-                    }
-                    *row = static_cast<double>(v.flags);
-                }
+                double* rows[kGroup];
+                for (std::size_t g = 0; g < n; ++g) rows[g] = table + index[g] * columns;
+                evaluateRows(samples, static_cast<int>(n), set, inside, view, options, rows);
             }
         });
     });

@@ -5,10 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <set>
+#include <vector>
 
 #include "curvature/fields.h"
 #include "curvature/measure.h"
+#include "curvature/probe_batch.h"
 #include "curvature/util/error.h"
 
 using namespace curvflow;
@@ -196,4 +200,52 @@ TEST(Measure, SignConventions) {
     EXPECT_EQ(parseInside("higher"), Inside::Higher);
     EXPECT_EQ(name(Inside::Higher), "higher");
     EXPECT_THROW(parseInside("inside"), ConfigError);
+}
+
+TEST(Measure, BatchedRowsAreEvaluateBitForBit) {
+    // Four samples at a time run side by side in vectors (evaluateRows, as measureTable calls
+    // it); the values must be evaluate()'s exactly, lane by lane, including the lanes where
+    // the gradient vanishes or the Hessian is not finite, and for sets that fall back.
+    const TorusSdf torus(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.2, 0.3, 1.0).normalized(), 0.5, 0.2);
+    std::vector<Sample> samples;
+    for (int i = 0; i < 23; ++i) {
+        const double a = 0.37 * i, b = 1.1 * i + 0.3;
+        samples.push_back(exactSample(
+            torus, Eigen::Vector3d((0.5 + 0.21 * std::cos(b)) * std::cos(a),
+                                   (0.5 + 0.19 * std::cos(b)) * std::sin(a), 0.2 * std::sin(b))));
+    }
+    samples[5].gradient.setZero();                                  // |g| = 0: flagged
+    samples[9].hessian(1, 2) = std::numeric_limits<double>::quiet_NaN();  // curvature undefined
+    samples[10].gradient *= 1e-12;                                  // below the threshold
+    samples[11].flags = kOutsideBand;                               // probe flags pass through
+    for (const char* list : {"k1", "k1,k2,mean,gauss,total,flowline,curvedness,value,gradient,"
+                             "gradmag,normal,hessian,geomtensor",
+                             "flowline", "total,k2", "shapeindex,k1", "kv,mean", "hessian", "normal"}) {
+        const MeasureSet set = MeasureSet::parse(list);
+        const std::size_t columns = static_cast<std::size_t>(tableColumns(set));
+        const Eigen::Vector3d view(0.3, -0.2, 1.0);
+        for (Inside inside : {Inside::Lower, Inside::Higher}) {
+            for (int count : {4, 3, 1}) {
+                for (std::size_t first = 0; first + count <= samples.size(); first += count) {
+                    std::vector<double> table(count * columns, -7.0);
+                    double* rows[4];
+                    for (int l = 0; l < count; ++l) rows[l] = table.data() + l * columns;
+                    evaluateRows(samples.data() + first, count, set, inside, view, {}, rows);
+                    for (int l = 0; l < count; ++l) {
+                        const MeasureValues v = evaluate(samples[first + l], set, inside, view);
+                        std::size_t c = 0;
+                        for (Measure m : set.askedList()) {
+                            for (int k = 0; k < componentCount(m); ++k, ++c) {
+                                const double want = v.components(m)[k], got = rows[l][c];
+                                EXPECT_EQ(std::memcmp(&want, &got, sizeof want), 0)
+                                    << list << " sample " << first + l << " " << name(m) << "[" << k
+                                    << "]: " << got << " vs " << want;
+                            }
+                        }
+                        EXPECT_EQ(rows[l][c], static_cast<double>(v.flags)) << list << " " << first + l;
+                    }
+                }
+            }
+        }
+    }
 }
