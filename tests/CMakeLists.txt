@@ -33,7 +33,7 @@ endif()
 # The ITK race of `curvflow bench smooth` (tests/itk/): its own binary, registered only when
 # ITK was found and curvflow-itk-smooth is built (no ITK: no such test, rather than a skip).
 if(TARGET curvflow-itk-smooth)
-  curvflow_module_tests(itk curvflow_levelset nlohmann_json::nlohmann_json)
+  curvflow_module_tests(itk curvflow_experiments nlohmann_json::nlohmann_json)
   if(TARGET curvflow_itk_tests)
     add_dependencies(curvflow_itk_tests curvflow curvflow-itk-smooth)
   endif()

@@ -22,6 +22,7 @@
 
 #include "curvature/util/atomic_file.h"
 #include "curvature/volume_io.h"
+#include "experiments/common/voxel_nrrd.h"
 #include "levelset/scenes.h"
 #include "tests/support/process.h"
 
@@ -32,49 +33,7 @@ using curvflow::test::runCurvflow;
 
 namespace {
 
-constexpr int kPad = 10;
-
 std::string itkBinary() { return std::string(CURVFLOW_BIN_DIR) + "/curvflow-itk-smooth"; }
-
-/// The same contract as bench smooth: phi / dx over the active box + kPad, no spatial fields.
-openvdb::CoordBBox writeVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& grid) {
-    openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
-    box.expand(kPad);
-    const double dx = grid.voxelSize()[0];
-    const openvdb::Coord n = box.dim();
-    std::vector<double> v;
-    auto acc = grid.getConstAccessor();
-    for (int k = 0; k < n.z(); ++k)
-        for (int j = 0; j < n.y(); ++j)
-            for (int i = 0; i < n.x(); ++i)
-                v.push_back(acc.getValue(box.min() + openvdb::Coord(i, j, k)) / dx);
-    curvflow::curvature::writeNrrdArray(
-        path, v, {std::size_t(n.x()), std::size_t(n.y()), std::size_t(n.z())});
-    return box;
-}
-
-/// ITK's output (voxels) back on `like`'s transform, world units, |phi| < 4 voxels set.
-openvdb::FloatGrid::Ptr readVoxelNrrd(const fs::path& path, const openvdb::FloatGrid& like,
-                                      const openvdb::CoordBBox& box) {
-    const auto a = curvflow::curvature::readNrrdArray(path);
-    const openvdb::Coord n = box.dim();
-    EXPECT_EQ(a.header.sizes.size(), 3u);
-    EXPECT_EQ(a.header.sizes[0], std::size_t(n.x()));
-    const double dx = like.voxelSize()[0];
-    auto g = openvdb::FloatGrid::create(float(4 * dx));
-    g->setTransform(like.transform().copy());
-    g->setGridClass(openvdb::GRID_LEVEL_SET);
-    auto acc = g->getAccessor();
-    std::size_t idx = 0;
-    for (int k = 0; k < n.z(); ++k)
-        for (int j = 0; j < n.y(); ++j)
-            for (int i = 0; i < n.x(); ++i, ++idx) {
-                EXPECT_TRUE(std::isfinite(a.data[idx]));
-                if (std::abs(a.data[idx]) < 4.0)
-                    acc.setValue(box.min() + openvdb::Coord(i, j, k), float(a.data[idx] * dx));
-            }
-    return g;
-}
 
 class ItkSmooth : public ::testing::Test {
 protected:
@@ -107,13 +66,14 @@ TEST_F(ItkSmooth, IsotropicFilterSmoothsNoisySphereAndKeepsItsRadius) {
     auto grid = curvflow::levelset::makeScene(spec);
     auto truth = curvflow::levelset::parseSceneSpec(spec);
     truth.noiseVoxels = 0;
-    const auto box = writeVoxelNrrd(dir / "in.nrrd", *grid);
+    const auto box = curvflow::experiments::itkBox(*grid);
+    curvflow::experiments::writeVoxelNrrd(dir / "in.nrrd", *grid, box);
     const double before = curvflow::levelset::shapeError(*grid, truth).rmsVoxels;
     const ProcessResult r = runCommand(itkBinary() + " --input " + (dir / "in.nrrd").string() +
                                        " --output " + (dir / "out.nrrd").string() +
                                        " --filter iso --iterations 20 --threads 1");
     ASSERT_EQ(r.exitCode, 0) << r.err;
-    auto out = readVoxelNrrd(dir / "out.nrrd", *grid, box);
+    auto out = curvflow::experiments::readVoxelNrrd(dir / "out.nrrd", *grid, box);
     const double after = curvflow::levelset::shapeError(*out, truth).rmsVoxels;
     EXPECT_GT(before, 0.2);
     EXPECT_LT(after, before / 3.0) << "before " << before << " after " << after;
@@ -145,7 +105,8 @@ TEST_F(ItkSmooth, AnisotropicFilterDenoisesCsgAndSnapshotsMatchTheOutput) {
     auto grid = curvflow::levelset::makeScene(spec);
     auto truth = curvflow::levelset::parseSceneSpec(spec);
     truth.noiseVoxels = 0;
-    const auto box = writeVoxelNrrd(dir / "in.nrrd", *grid);
+    const auto box = curvflow::experiments::itkBox(*grid);
+    curvflow::experiments::writeVoxelNrrd(dir / "in.nrrd", *grid, box);
     const double before = curvflow::levelset::shapeError(*grid, truth).rmsVoxels;
     const ProcessResult r = runCommand(
         itkBinary() + " --input " + (dir / "in.nrrd").string() + " --output " +
@@ -156,8 +117,8 @@ TEST_F(ItkSmooth, AnisotropicFilterDenoisesCsgAndSnapshotsMatchTheOutput) {
     const auto j = nlohmann::json::parse(r.out);
     EXPECT_EQ(j["normal_process_type"].get<int>(), 1);
     EXPECT_NEAR(j["normal_process_conductance"].get<double>(), 0.1404, 1e-6);
-    auto out = readVoxelNrrd(dir / "out.nrrd", *grid, box);
-    auto snap = readVoxelNrrd(dir / "s-0015.nrrd", *grid, box);
+    auto out = curvflow::experiments::readVoxelNrrd(dir / "out.nrrd", *grid, box);
+    auto snap = curvflow::experiments::readVoxelNrrd(dir / "s-0015.nrrd", *grid, box);
     ASSERT_TRUE(fs::exists(dir / "s-0005.nrrd"));
     const double after = curvflow::levelset::shapeError(*out, truth).rmsVoxels;
     EXPECT_LT(after, 0.75 * before) << "before " << before << " after " << after;
