@@ -58,8 +58,13 @@ StepStats Evolver::step(double dt) {
     double renormSeconds = 0.0;
     auto renorm = [&] {
         WallTimer renormTimer;
-        renormalize(*mGrid, mParams.renormIterations, mParams.threaded);
-        bandRebuilt();
+        const bool keep = renormalizationKeepsBand();
+        if (keep) {
+            renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded);
+        } else {
+            renormalize(*mGrid, mParams.renormIterations, mParams.threaded);
+        }
+        bandRebuilt(!keep);
         renormSeconds += renormTimer.seconds();
     };
     const bool due = finite && renormalizationDue();

@@ -158,8 +158,15 @@ protected:
     /// mIteration not yet incremented). Must depend on phi and the iteration count only, so
     /// that a run resumed from a snapshot repeats the uninterrupted one. Default: always.
     virtual bool renormalizationDue() const { return true; }
-    /// @brief Called after each renormalisation: the band's topology may have changed.
-    virtual void bandRebuilt() {}
+    /// @brief Whether the renormalisation step() is about to make may keep the band's
+    /// topology (renormalizeInPlace: no dilation, no trim) because the interface is well
+    /// inside the band. Must depend on phi only (see renormalizationDue()). Default: false,
+    /// the band is rebuilt around the interface every time (renormalize()).
+    virtual bool renormalizationKeepsBand() const { return false; }
+    /// @brief Called after each renormalisation. `topologyChanged`: the band was rebuilt
+    /// (voxels added and removed); otherwise only the values and the leaf buffers' addresses
+    /// changed.
+    virtual void bandRebuilt(bool /*topologyChanged*/) {}
     /// @brief true: a step that was not due to renormalise still does when it raised the
     /// total-curvature energy (then measures again). Default: false.
     virtual bool renormalizesWhenEnergyRises() const { return false; }

@@ -3,6 +3,7 @@
 
 #include <openvdb/tools/LevelSetTracker.h>
 #include <openvdb/tree/LeafManager.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
@@ -63,6 +64,26 @@ void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded) {
     Tracker tracker(phi);
     configure(tracker, std::max(1, iterations), threaded);
     tracker.track();
+}
+
+void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded) {
+    {
+        Tracker tracker(phi);
+        configure(tracker, std::max(1, iterations), threaded);
+        tracker.normalize();
+    }
+    const float bg = std::abs(phi.background());
+    openvdb::tree::LeafManager<openvdb::FloatTree> leafs(phi.tree());
+    auto clamp = [&](const openvdb::tree::LeafManager<openvdb::FloatTree>::LeafRange& r) {
+        for (auto leaf = r.begin(); leaf; ++leaf) {
+            for (auto it = leaf->beginValueOn(); it; ++it) {
+                const float v = *it;
+                if (v > bg) it.setValue(bg);
+                else if (v < -bg) it.setValue(-bg);
+            }
+        }
+    };
+    if (threaded) tbb::parallel_for(leafs.leafRange(), clamp); else clamp(leafs.leafRange());
 }
 
 bool allFinite(const openvdb::FloatGrid& phi) {

@@ -34,6 +34,14 @@ void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded = tr
 /// trim voxels beyond the half-width).
 void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
 
+/// @brief Renormalise phi to a signed distance on the band it has, keeping its topology
+/// (LevelSetTracker::normalize, the same Eikonal iterations as renormalize() without the
+/// dilation and the trim), then clamp values to +-background. Valid while the interface is
+/// well inside the band; about 2.3x cheaper than renormalize() (docs/benchmarks.md). Every
+/// active voxel keeps its leaf and offset, but the leaf buffers are reallocated: addresses
+/// into them must be re-read.
+void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
+
 /// @brief true when every active value and the background are finite.
 bool allFinite(const openvdb::FloatGrid& phi);
 

@@ -13,9 +13,10 @@
 ///      central differences as div N: wherever the processing left the normals alone (a clean
 ///      sphere, a kept crease) the force is exactly zero. "aniso" adds an odd-even damping
 ///      term g (kappa_c - div N0) within 1.5 voxels of the interface (compactCurvature);
-///   4. the base class renormalises phi and rebuilds the band (LevelSetTracker) after every
+///   4. the base class renormalises phi (LevelSetTracker) after every
 ///      EvolverParams::renormEvery-th iteration, and sooner when the interface has moved
-///      towards the band's edge (renormalizationDue()).
+///      towards the band's edge (renormalizationDue()). Only then is the band rebuilt
+///      around the interface (dilate, trim); otherwise it is renormalised in place.
 ///
 /// Data layout. Every step works on flat arrays, not on the tree:
 /// - FlatBand: all active voxels in leaf order, their six face neighbours and their address
@@ -89,6 +90,9 @@ struct FlatBand {
     std::vector<float*> value;        ///< where the voxel's value lives in its leaf buffer
     std::vector<std::int32_t> edge;   ///< voxels with at least one inactive neighbour
     std::vector<float> phi;           ///< the values, loaded at each step
+    std::vector<std::int32_t> leafFirst;  ///< index of each leaf's first active voxel
+    std::vector<std::uint32_t> slot;  ///< leaf number * 512 + offset in the leaf, per voxel
+    std::vector<std::array<std::int32_t, 6>> leafFace;  ///< face-neighbour leaves, -1: none
     std::size_t leafCount = 0;
     openvdb::Index64 activeVoxels = 0;
 
@@ -156,6 +160,13 @@ struct FlatBand {
             return l.first + l.wordStart[pos >> 6] +
                    std::int32_t(__builtin_popcountll(word & (bit - 1)));
         };
+        leafFirst.resize(nLeafs);
+        leafFace.resize(nLeafs);
+        for (std::size_t n = 0; n < nLeafs; ++n) {
+            leafFirst[n] = info[n].first;
+            std::copy(std::begin(info[n].face), std::end(info[n].face), leafFace[n].begin());
+        }
+        slot.resize(std::size_t(count));
         nb.resize(std::size_t(count));
         value.resize(std::size_t(count));
         phi.resize(std::size_t(count));
@@ -170,6 +181,7 @@ struct FlatBand {
             for (auto it = leaf.cbeginValueOn(); it; ++it, ++i) {
                 const openvdb::Index pos = it.pos();
                 value[std::size_t(i)] = data + pos;
+                slot[std::size_t(i)] = std::uint32_t(n) * Leaf::SIZE + pos;
                 const Coord local = Leaf::offsetToLocalCoord(pos);
                 Neighbours& out = nb[std::size_t(i)];
                 for (int a = 0; a < 3; ++a) {
@@ -196,6 +208,18 @@ struct FlatBand {
                 edge.push_back(std::int32_t(i));
             }
         }
+    }
+
+    /// Re-read the voxels' addresses after the leaf buffers were reallocated (same topology:
+    /// same leaves in the same order, same active voxels).
+    void refreshAddresses(openvdb::FloatGrid& grid, bool threaded) {
+        openvdb::tree::LeafManager<openvdb::FloatTree> leafs(grid.tree());
+        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
+            auto& leaf = leafs.leaf(n);
+            float* data = leaf.buffer().data();
+            std::size_t i = std::size_t(leafFirst[n]);
+            for (auto it = leaf.cbeginValueOn(); it; ++it, ++i) value[i] = data + it.pos();
+        });
     }
 
     void load(bool threaded) {
@@ -257,6 +281,83 @@ struct InnerBand {
     }
 };
 
+/// The inner band as rows of eight voxels along z (one leaf, one x, one y; the leaf offset
+/// is x * 64 + y * 8 + z), so that the diffusion loads a row's neighbours as whole vectors
+/// instead of gathering them voxel by voxel. Every row holding an inner voxel, in the inner
+/// band's order: a row's inner voxels are consecutive there, in lane order. Row 0 is an empty
+/// row (no lanes, zero values): the neighbour of every row whose neighbour holds no inner voxel.
+struct InnerRows {
+    std::vector<std::uint8_t> lanes;  ///< bit z: lane z is an inner voxel
+    std::vector<std::int32_t> first;  ///< inner index of the row's first inner voxel
+    /// rows holding the -x, +x, -y, +y neighbours (same lanes) and the -z, +z rows (the
+    /// rows continuing this one into the leaves below and above in z)
+    std::array<std::vector<std::int32_t>, 6> nb;
+    std::vector<std::int32_t> rowOfKey;  ///< scratch: leaf * 64 + x * 8 + y -> row, 0: none
+
+    std::size_t rows() const { return lanes.size(); }
+
+    void build(const FlatBand& band, const InnerBand& inner, bool threaded) {
+        lanes.assign(1, 0);
+        first.assign(1, 0);
+        rowOfKey.assign(band.leafFace.size() * 64, 0);
+        std::uint32_t lastKey = ~0u;
+        for (std::size_t k = 0; k < inner.size(); ++k) {
+            const std::uint32_t s = band.slot[std::size_t(inner.full[k])];
+            const std::uint32_t key = s >> 3;
+            if (key != lastKey) {
+                rowOfKey[key] = std::int32_t(lanes.size());
+                lanes.push_back(0);
+                first.push_back(std::int32_t(k));
+                lastKey = key;
+            }
+            lanes.back() = std::uint8_t(lanes.back() | (1u << (s & 7)));
+        }
+        for (auto& face : nb) face.assign(lanes.size(), 0);
+        // Keys of rows: leaf n, x, y. Neighbours within the leaf, else in the face leaf.
+        forEachBlock(lanes.size() - 1, threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t r = b + 1; r < e + 1; ++r) {
+                const std::uint32_t s = band.slot[std::size_t(inner.full[std::size_t(first[r])])];
+                const std::uint32_t key = s >> 3, n = key >> 6;
+                const int x = int((key >> 3) & 7), y = int(key & 7);
+                const auto& face = band.leafFace[n];
+                auto at = [&](std::int32_t leaf, int xx, int yy) -> std::int32_t {
+                    return leaf < 0 ? 0 : rowOfKey[std::uint32_t(leaf) * 64 + std::uint32_t(xx * 8 + yy)];
+                };
+                const std::int32_t self = std::int32_t(n);
+                nb[0][r] = x > 0 ? at(self, x - 1, y) : at(face[0], 7, y);
+                nb[1][r] = x < 7 ? at(self, x + 1, y) : at(face[1], 0, y);
+                nb[2][r] = y > 0 ? at(self, x, y - 1) : at(face[2], x, 7);
+                nb[3][r] = y < 7 ? at(self, x, y + 1) : at(face[3], x, 0);
+                nb[4][r] = at(face[4], x, y);
+                nb[5][r] = at(face[5], x, y);
+            }
+        });
+    }
+
+    /// Compact (inner-index) values into rows of 8 (zero in lanes that are not inner).
+    void scatter(const float* compact, float* rowsOut, bool threaded) const {
+        forEachBlock(rows(), threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t r = b; r < e; ++r) {
+                const float* src = compact + first[r];
+                float* dst = rowsOut + 8 * r;
+                for (unsigned z = 0; z < 8; ++z) dst[z] = (lanes[r] >> z) & 1u ? *src++ : 0.f;
+            }
+        });
+    }
+    /// Rows of 8 back into compact values.
+    void gather(const float* rowsIn, float* compact, bool threaded) const {
+        forEachBlock(rows(), threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t r = b; r < e; ++r) {
+                float* dst = compact + first[r];
+                const float* src = rowsIn + 8 * r;
+                for (unsigned z = 0; z < 8; ++z) {
+                    if ((lanes[r] >> z) & 1u) *dst++ = src[z];
+                }
+            }
+        });
+    }
+};
+
 /// A unit normal per inner-band voxel, one array per component (the sweeps below gather
 /// six neighbours per voxel; three float arrays keep each gather to one cache line).
 struct NormalField {
@@ -293,7 +394,7 @@ void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, boo
 /// One explicit sub-step of dN/dt = div(g grad N) for inner voxels [b, e), renormalising
 /// N to unit length: N' = (N + dt F) / |N + dt F| with F = sum over faces of
 /// g_f (N_j - N) (iso: g_f = 1, F = sum N_j - 6 N; aniso: g_f = (g_i + g_j) / 2).
-/// Scalar reference of diffuseStepAvx2, which computes the same roundings.
+/// Scalar reference of diffuseRowsAvx2, which computes the same roundings.
 void diffuseStep(const InnerBand& inner, const float* g, const NormalField& n, NormalField& out,
                  std::size_t b, std::size_t e) {
     const float *nx = n.x.data(), *ny = n.y.data(), *nz = n.z.data();
@@ -330,68 +431,136 @@ void diffuseStep(const InnerBand& inner, const float* g, const NormalField& n, N
 }
 
 #if CURVFLOW_X86
-/// diffuseStep on eight voxels at a time (AVX2 gathers). No FMA, so that every rounding is the
-/// scalar one and both paths give the same bits (tested).
-__attribute__((target("avx2"))) void diffuseStepAvx2(const InnerBand& inner, const float* g,
+/// All bits set in the lanes z whose bit is set in `bits`.
+__attribute__((target("avx2"))) inline __m256 laneMask(unsigned bits) {
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    const __m256i b = _mm256_and_si256(_mm256_set1_epi32(int(bits)), bit);
+    return _mm256_castsi256_ps(_mm256_cmpeq_epi32(b, bit));
+}
+
+/// The -x, +x, -y, +y, -z, +z neighbours of the eight voxels `c` of one row of `field` (row
+/// layout), whose neighbour rows are q; a neighbour outside the inner band (mask clear)
+/// reads as the voxel itself.
+__attribute__((target("avx2"))) inline void rowNeighbours(const float* field, __m256 c,
+                                                          const std::int32_t q[6],
+                                                          const __m256 mask[6], __m256 nbv[6]) {
+    for (int f = 0; f < 4; ++f) {
+        nbv[f] = _mm256_blendv_ps(c, _mm256_loadu_ps(field + 8 * std::size_t(q[f])), mask[f]);
+    }
+    // -z: lane z <- z - 1 and lane 0 <- lane 7 of the row below; +z the other way.
+    __m256 v = _mm256_permutevar8x32_ps(c, _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6));
+    v = _mm256_blend_ps(v, _mm256_set1_ps(field[8 * std::size_t(q[4]) + 7]), 0x01);
+    nbv[4] = _mm256_blendv_ps(c, v, mask[4]);
+    v = _mm256_permutevar8x32_ps(c, _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7));
+    v = _mm256_blend_ps(v, _mm256_set1_ps(field[8 * std::size_t(q[5])]), 0x80);
+    nbv[5] = _mm256_blendv_ps(c, v, mask[5]);
+}
+
+/// diffuseStep for the rows [b, e) of `rows`, eight voxels at a time, with each face's
+/// neighbours loaded as one row (no gathers). Fields are in row layout (8 floats per row).
+/// The same operations in the same order as diffuseStep and no FMA: the same bits (tested).
+__attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, const float* g,
                                                      const NormalField& n, NormalField& out,
                                                      std::size_t b, std::size_t e) {
-    const float *nx = n.x.data(), *ny = n.y.data(), *nz = n.z.data();
+    const float* in[3] = {n.x.data(), n.y.data(), n.z.data()};
+    float* to[3] = {out.x.data(), out.y.data(), out.z.data()};
     const __m256 dt = _mm256_set1_ps(kNormalDt), six = _mm256_set1_ps(6.f),
                  half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.f),
                  zero = _mm256_setzero_ps();
-    std::size_t i = b;
-    for (; i + 8 <= e; i += 8) {
-        const __m256 cx = _mm256_loadu_ps(nx + i), cy = _mm256_loadu_ps(ny + i),
-                     cz = _mm256_loadu_ps(nz + i);
-        __m256 fx = zero, fy = zero, fz = zero;
+    for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
+        const unsigned own = rows.lanes[r];
+        const std::int32_t q[6] = {rows.nb[0][r], rows.nb[1][r], rows.nb[2][r],
+                                   rows.nb[3][r], rows.nb[4][r], rows.nb[5][r]};
+        __m256 mask[6];
+        for (int f = 0; f < 4; ++f) mask[f] = laneMask(rows.lanes[std::size_t(q[f])]);
+        mask[4] = laneMask(((own << 1) | (unsigned(rows.lanes[std::size_t(q[4])]) >> 7)) & 0xffu);
+        mask[5] = laneMask((own >> 1) | ((unsigned(rows.lanes[std::size_t(q[5])]) & 1u) << 7));
+        __m256 c[3], flux[3];
+        for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(in[k] + 8 * r);
         if (!g) {
-            for (std::size_t f = 0; f < 6; ++f) {
-                const __m256i j =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i*>(inner.nb[f].data() + i));
-                fx = _mm256_add_ps(fx, _mm256_i32gather_ps(nx, j, 4));
-                fy = _mm256_add_ps(fy, _mm256_i32gather_ps(ny, j, 4));
-                fz = _mm256_add_ps(fz, _mm256_i32gather_ps(nz, j, 4));
+            for (int k = 0; k < 3; ++k) {
+                __m256 nbv[6];
+                rowNeighbours(in[k], c[k], q, mask, nbv);
+                __m256 sum = zero;
+                for (int f = 0; f < 6; ++f) sum = _mm256_add_ps(sum, nbv[f]);
+                flux[k] = _mm256_sub_ps(sum, _mm256_mul_ps(six, c[k]));
             }
-            fx = _mm256_sub_ps(fx, _mm256_mul_ps(six, cx));
-            fy = _mm256_sub_ps(fy, _mm256_mul_ps(six, cy));
-            fz = _mm256_sub_ps(fz, _mm256_mul_ps(six, cz));
         } else {
-            const __m256 gi = _mm256_loadu_ps(g + i);
-            for (std::size_t f = 0; f < 6; ++f) {
-                const __m256i j =
-                    _mm256_loadu_si256(reinterpret_cast<const __m256i*>(inner.nb[f].data() + i));
-                const __m256 gf = _mm256_mul_ps(half, _mm256_add_ps(gi, _mm256_i32gather_ps(g, j, 4)));
-                fx = _mm256_add_ps(fx, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(nx, j, 4), cx)));
-                fy = _mm256_add_ps(fy, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(ny, j, 4), cy)));
-                fz = _mm256_add_ps(fz, _mm256_mul_ps(gf, _mm256_sub_ps(_mm256_i32gather_ps(nz, j, 4), cz)));
+            const __m256 gi = _mm256_loadu_ps(g + 8 * r);
+            __m256 gn[6], gf[6];
+            rowNeighbours(g, gi, q, mask, gn);
+            for (int f = 0; f < 6; ++f) gf[f] = _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f]));
+            for (int k = 0; k < 3; ++k) {
+                __m256 nbv[6];
+                rowNeighbours(in[k], c[k], q, mask, nbv);
+                __m256 sum = zero;
+                for (int f = 0; f < 6; ++f) {
+                    sum = _mm256_add_ps(sum, _mm256_mul_ps(gf[f], _mm256_sub_ps(nbv[f], c[k])));
+                }
+                flux[k] = sum;
             }
         }
-        const __m256 x = _mm256_add_ps(cx, _mm256_mul_ps(dt, fx)),
-                     y = _mm256_add_ps(cy, _mm256_mul_ps(dt, fy)),
-                     z = _mm256_add_ps(cz, _mm256_mul_ps(dt, fz));
+        const __m256 x = _mm256_add_ps(c[0], _mm256_mul_ps(dt, flux[0])),
+                     y = _mm256_add_ps(c[1], _mm256_mul_ps(dt, flux[1])),
+                     z = _mm256_add_ps(c[2], _mm256_mul_ps(dt, flux[2]));
         const __m256 len2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
                                           _mm256_mul_ps(z, z));
-        const __m256 ok = _mm256_cmp_ps(len2, zero, _CMP_GT_OQ);
+        // Lanes that are not inner voxels keep their value (they are never read as neighbours).
+        const __m256 ok = _mm256_and_ps(_mm256_cmp_ps(len2, zero, _CMP_GT_OQ), laneMask(own));
         const __m256 inv = _mm256_blendv_ps(one, _mm256_div_ps(one, _mm256_sqrt_ps(len2)), ok);
-        _mm256_storeu_ps(out.x.data() + i, _mm256_blendv_ps(cx, _mm256_mul_ps(x, inv), ok));
-        _mm256_storeu_ps(out.y.data() + i, _mm256_blendv_ps(cy, _mm256_mul_ps(y, inv), ok));
-        _mm256_storeu_ps(out.z.data() + i, _mm256_blendv_ps(cz, _mm256_mul_ps(z, inv), ok));
+        _mm256_storeu_ps(to[0] + 8 * r, _mm256_blendv_ps(c[0], _mm256_mul_ps(x, inv), ok));
+        _mm256_storeu_ps(to[1] + 8 * r, _mm256_blendv_ps(c[1], _mm256_mul_ps(y, inv), ok));
+        _mm256_storeu_ps(to[2] + 8 * r, _mm256_blendv_ps(c[2], _mm256_mul_ps(z, inv), ok));
     }
-    diffuseStep(inner, g, n, out, i, e);
 }
 #endif
 
+/// Scratch of the row-layout diffusion.
+struct RowScratch {
+    NormalField a, b;
+    std::vector<float> g;
+};
+
 /// `iterations` sub-steps of diffuseStep over the inner band. g empty: conductance 1.
-/// `next` is scratch. `vectorized`: the AVX2 kernel (same results; only where the CPU has it).
-void diffuseNormals(const InnerBand& inner, const std::vector<float>& g, int iterations,
-                    bool threaded, bool vectorized, NormalField& normals, NormalField& next) {
+/// `next` is scratch. `rows`: run the AVX2 row kernel on them (same results; only where the
+/// CPU has AVX2), else the scalar kernel.
+void diffuseNormals(const InnerBand& inner, const InnerRows* rows, const std::vector<float>& g,
+                    int iterations, bool threaded, NormalField& normals, NormalField& next,
+                    RowScratch& rs) {
+    if (iterations <= 0) return;
+#if CURVFLOW_X86
+    if (rows) {
+        const std::size_t n8 = 8 * rows->rows();
+        rs.a.resize(n8);
+        rs.b.resize(n8);
+        rows->scatter(normals.x.data(), rs.a.x.data(), threaded);
+        rows->scatter(normals.y.data(), rs.a.y.data(), threaded);
+        rows->scatter(normals.z.data(), rs.a.z.data(), threaded);
+        const float* gv = nullptr;
+        if (!g.empty()) {
+            rs.g.resize(n8);
+            rows->scatter(g.data(), rs.g.data(), threaded);
+            gv = rs.g.data();
+        }
+        for (int iter = 0; iter < iterations; ++iter) {
+            forEachBlock(rows->rows(), threaded, [&](std::size_t b, std::size_t e) {
+                diffuseRowsAvx2(*rows, gv, rs.a, rs.b, b, e);
+            });
+            std::swap(rs.a, rs.b);
+        }
+        rows->gather(rs.a.x.data(), normals.x.data(), threaded);
+        rows->gather(rs.a.y.data(), normals.y.data(), threaded);
+        rows->gather(rs.a.z.data(), normals.z.data(), threaded);
+        return;
+    }
+#else
+    (void)rows;
+    (void)rs;
+#endif
     next.resize(normals.size());
     const float* gv = g.empty() ? nullptr : g.data();
     for (int iter = 0; iter < iterations; ++iter) {
         forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
-#if CURVFLOW_X86
-            if (vectorized) return diffuseStepAvx2(inner, gv, normals, next, b, e);
-#endif
             diffuseStep(inner, gv, normals, next, b, e);
         });
         std::swap(normals, next);
@@ -438,7 +607,8 @@ void divergence(const InnerBand& inner, const NormalField& normals, double dx, b
 /// (staggered) scheme: sum over axes of n_a(i + 1/2) - n_a(i - 1/2), with the face normals
 /// n_a(i + 1/2) = D+_a phi / |grad phi|_face, where |grad phi|_face combines D+_a phi with the
 /// mean of the other central derivatives at the face's two voxels. A face with a missing
-/// voxel contributes the central normal of the voxel itself. `grad` is scratch.
+/// voxel contributes the central normal of the voxel itself. Only voxels with |phi| < `limit`
+/// (world units) are computed (the rest are 0): the damping uses no others.
 ///
 /// Why: N0 and both divergences of the refit are central differences, which are blind to an
 /// odd-even (+-A checkerboard) ripple of phi along an axis. Such a ripple then survives any
@@ -446,19 +616,19 @@ void divergence(const InnerBand& inner, const NormalField& normals, double dx, b
 /// faces) and shows as a stripe texture in total curvature. kappa_c - div N0 is ~0 on smooth
 /// surfaces and large on the ripple; "aniso" adds it, times its conductance g so that kept
 /// creases keep a zero force. Ripple at iteration 40: 0.005 voxel.
-void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
-                      std::vector<openvdb::Vec3d>& grad, std::vector<float>& kappa) {
-    grad.resize(band.size());
-    forEachBlock(band.size(), threaded, [&](std::size_t b, std::size_t e) {
-        for (std::size_t i = b; i < e; ++i) grad[i] = band.gradient(std::int32_t(i));
-    });
+void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, double limit,
+                      bool threaded, std::vector<float>& kappa) {
     kappa.resize(inner.size());
     const double invDx = 1.0 / dx;
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
         for (std::size_t k = b; k < e; ++k) {
             const std::int32_t i = inner.full[k];
+            if (!(std::abs(double(band.phi[std::size_t(i)])) < limit)) {
+                kappa[k] = 0.f;
+                continue;
+            }
             const Neighbours& v = band.nb[std::size_t(i)];
-            const openvdb::Vec3d& gi = grad[std::size_t(i)];
+            const openvdb::Vec3d gi = band.gradient(i);
             const double gl = gi.length();
             double sum = 0.0;
             for (int a = 0; a < 3; ++a) {
@@ -470,7 +640,7 @@ void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, b
                         face[s] = central;
                         continue;
                     }
-                    const openvdb::Vec3d& gj = grad[std::size_t(j)];
+                    const openvdb::Vec3d gj = band.gradient(j);
                     const double d = s ? double(band.phi[std::size_t(j)]) - band.phi[std::size_t(i)]
                                        : double(band.phi[std::size_t(i)]) - band.phi[std::size_t(j)];
                     double len2 = d * d;
@@ -505,7 +675,12 @@ protected:
     bool renormalizationDue() const override {
         return mNearEdge || (mIteration + 1) % std::max(1, mParams.renormEvery) == 0;
     }
-    void bandRebuilt() override { mBand.nb.clear(); }
+    /// Renormalising in place keeps the band while the interface is away from its edge.
+    bool renormalizationKeepsBand() const override { return !mNearEdge; }
+    void bandRebuilt(bool topologyChanged) override {
+        if (topologyChanged) mBand.nb.clear();
+        else mBand.refreshAddresses(*mGrid, mParams.threaded);
+    }
     bool renormalizesWhenEnergyRises() const override { return true; }
 
     bool advance(double dt, double& rms, double& maxChange) override {
@@ -517,6 +692,11 @@ protected:
         if (!mBand.matches(phi)) mBand.build(phi, threaded);
         mBand.load(threaded);
         mInner.select(mBand, kInnerBand * float(dx), threaded);
+        const InnerRows* rows = nullptr;
+        if (mVectorized) {
+            mRows.build(mBand, mInner, threaded);
+            rows = &mRows;
+        }
         computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
         mNormals = mN0;
 
@@ -524,12 +704,12 @@ protected:
         mG.clear();
         if (mAnisotropic) {
             mRegularised = mN0;
-            diffuseNormals(mInner, {}, mParams.regularizationIterations, threaded, mVectorized,
-                           mRegularised, mScratch);
+            diffuseNormals(mInner, rows, {}, mParams.regularizationIterations, threaded,
+                           mRegularised, mScratch, mRowScratch);
             conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
         }
-        diffuseNormals(mInner, mG, mParams.normalIterations, threaded, mVectorized, mNormals,
-                       mScratch);
+        diffuseNormals(mInner, rows, mG, mParams.normalIterations, threaded, mNormals, mScratch,
+                       mRowScratch);
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
         divergence(mInner, mNormals, dx, threaded, mDivTarget);
@@ -540,7 +720,9 @@ protected:
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
             divergence(mInner, mN0, dx, threaded, mDivNow);
-            if (mAnisotropic) compactCurvature(mBand, mInner, dx, threaded, mGrad, mKappaC);
+            if (mAnisotropic) {
+                compactCurvature(mBand, mInner, dx, kRippleBand * dx, threaded, mKappaC);
+            }
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 for (std::size_t i = b; i < e; ++i) {
                     double force = double(mDivNow[i]) - double(mDivTarget[i]);
@@ -593,9 +775,10 @@ private:
     bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
     FlatBand mBand;
     InnerBand mInner;
+    InnerRows mRows;
+    RowScratch mRowScratch;
     NormalField mN0, mNormals, mRegularised, mScratch;
     std::vector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
-    std::vector<openvdb::Vec3d> mGrad;
     std::vector<float> mKappaC;
 };
 }  // namespace

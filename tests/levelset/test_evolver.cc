@@ -318,13 +318,14 @@ std::size_t differingVoxels(const openvdb::FloatGrid& a, const openvdb::FloatGri
     return differ;
 }
 
-/// Three steps of iso and aniso on `scene` with the default parameters and with `other`:
-/// the same statistics and the same grid, bit for bit.
+/// Six steps of iso and aniso on `scene` with the default parameters and with `other`:
+/// the same statistics and the same grid, bit for bit. Six steps include the renormalisation
+/// after iteration 4 (in place), and the steps after it on the renormalised band.
 void expectSameBits(const std::string& scene, const EvolverParams& other) {
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
         auto a = makeEvolver(m, makeScene(scene));
         auto b = makeEvolver(m, makeScene(scene), other);
-        for (int i = 0; i < 3; ++i) {
+        for (int i = 0; i < 6; ++i) {
             const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
             EXPECT_EQ(sa.energy, sb.energy) << m;
             EXPECT_EQ(sa.rmsChangeVoxels, sb.rmsChangeVoxels) << m;
@@ -394,6 +395,74 @@ TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) 
     EvolverParams bad;
     bad.renormEvery = 0;
     EXPECT_THROW(makeEvolver("iso", makeScene("sphere,voxels=16"), bad), ConfigError);
+}
+
+TEST(Evolver, RenormalisesInPlaceUntilTheInterfaceNearsTheBandEdgeThenRebuilds) {
+    // With the interface well inside the band, a renormalisation keeps the band's voxels
+    // (no dilation, no trim); when it nears the edge, the band is rebuilt around it.
+    EvolverParams p;
+    p.renormEvery = 1;
+    auto sameTopology = [](const openvdb::FloatGrid& a, const openvdb::FloatGrid& b) {
+        return a.tree().hasSameTopology(b.tree());
+    };
+    for (const std::string m : {"iso", "aniso"}) {
+        auto e = makeEvolver(m, makeScene("sphere,voxels=24,noise=0.3,seed=4"), p);
+        const openvdb::FloatGrid::Ptr before = e->grid().deepCopy();
+        for (int i = 1; i <= 3; ++i) {
+            const StepStats s = e->step(e->dt());
+            EXPECT_GT(s.renormSeconds, 0.0) << m << " iteration " << i;
+            EXPECT_TRUE(sameTopology(*before, e->grid())) << m << " iteration " << i;
+        }
+        // Every value is within the band: +-background.
+        const float bg = e->grid().background();
+        for (auto it = e->grid().cbeginValueOn(); it; ++it) ASSERT_LE(std::abs(*it), bg);
+    }
+    // Shifted by 1.7 voxels (as above): the first renormalisation rebuilds the band.
+    openvdb::FloatGrid::Ptr shifted = makeScene("sphere,voxels=24");
+    resizeBand(*shifted, 4);
+    const float dx = float(shifted->voxelSize()[0]);
+    for (auto it = shifted->beginValueOn(); it; ++it) it.setValue(*it + 1.7f * dx);
+    auto f = makeEvolver("iso", shifted, p);
+    const openvdb::FloatGrid::Ptr before = f->grid().deepCopy();
+    f->step(f->dt());
+    EXPECT_FALSE(sameTopology(*before, f->grid()));
+}
+
+TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
+    // A sphere's distance stretched by 1.3 (|grad phi| = 1.3): renormalising in place brings
+    // |grad phi| back towards 1 on the same voxels, leaves the zero crossing where it was, and
+    // keeps every value within +-background.
+    openvdb::FloatGrid::Ptr phi = makeScene("sphere,voxels=32");
+    resizeBand(*phi, 4);
+    const double dx = phi->voxelSize()[0];
+    for (auto it = phi->beginValueOn(); it; ++it) it.setValue(*it * 1.3f);
+    const openvdb::FloatGrid::Ptr stretched = phi->deepCopy();
+    renormalizeInPlace(*phi, 20, false);
+    EXPECT_TRUE(phi->tree().hasSameTopology(stretched->tree()));
+    auto gradError = [&](const openvdb::FloatGrid& g) {  // mean | |grad phi| - 1 | near phi = 0
+        auto acc = g.getConstAccessor();
+        double sum = 0.0;
+        int n = 0;
+        for (auto it = g.cbeginValueOn(); it; ++it) {
+            if (!(std::abs(*it) < 2.0 * dx)) continue;
+            openvdb::Vec3d grad;
+            for (int a = 0; a < 3; ++a) {
+                openvdb::Coord m = it.getCoord(), q = it.getCoord();
+                m[a] -= 1;
+                q[a] += 1;
+                grad[a] = (acc.getValue(q) - acc.getValue(m)) / (2.0 * dx);
+            }
+            sum += std::abs(grad.length() - 1.0);
+            ++n;
+        }
+        return sum / n;
+    };
+    EXPECT_GT(gradError(*stretched), 0.25);
+    EXPECT_LT(gradError(*phi), 0.05);
+    // The zero crossing stays: the mean radius of the interface moves by < 0.1 voxel.
+    EXPECT_NEAR(meanRadius(*phi), meanRadius(*stretched), 0.1 * dx);
+    const float bg = phi->background();
+    for (auto it = phi->cbeginValueOn(); it; ++it) ASSERT_LE(std::abs(*it), bg);
 }
 
 TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
