@@ -114,8 +114,10 @@ public:
     double dt() const { return mParams.dtFactor * stableDt(); }
 
     /// @brief Advance phi by one iteration of time step `dt` (world units^2), renormalise
-    /// it to a signed distance and rebuild the band when due (every step for "mcf" and
-    /// "fourth"; EvolverParams::renormEvery for "iso" and "aniso"), then measure.
+    /// it to a signed distance when due (every step for "mcf" and "fourth", rebuilding the
+    /// band around the interface; EvolverParams::renormEvery for "iso" and "aniso", which
+    /// rebuild the band only when the interface nears its edge and otherwise renormalise in
+    /// place), then measure.
     /// @return the statistics of the new state. Never throws on numerical trouble: NaN/Inf
     /// show as `finite == false` (phi is then left as it is).
     StepStats step(double dt);
@@ -126,8 +128,9 @@ public:
     /// @brief The level set now (const: observers never modify it).
     const openvdb::FloatGrid& grid() const { return *mGrid; }
     /// @brief The grid itself. Between steps it must not be changed except through the
-    /// evolver: "iso" and "aniso" keep addresses into its leaf buffers until the next
-    /// renormalisation (values are re-read every step; a changed topology is not allowed).
+    /// evolver: "iso" and "aniso" keep addresses into its leaf buffers between
+    /// renormalisations (values are re-read every step; a changed topology or reallocated
+    /// leaf buffers are not allowed).
     openvdb::FloatGrid::Ptr gridPtr() const { return mGrid; }
 
     const EvolverParams& params() const { return mParams; }
