@@ -60,9 +60,10 @@ StepStats Evolver::step(double dt) {
         WallTimer renormTimer;
         const bool keep = renormalizationKeepsBand();
         if (keep) {
-            renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded);
+            renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded,
+                               mParams.renormScheme);
         } else {
-            renormalize(*mGrid, mParams.renormIterations, mParams.threaded);
+            renormalize(*mGrid, mParams.renormIterations, mParams.threaded, mParams.renormScheme);
         }
         bandRebuilt(!keep);
         renormSeconds += renormTimer.seconds();

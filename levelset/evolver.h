@@ -41,6 +41,7 @@
 #include <vector>
 
 #include "curvature/util/progress.h"
+#include "levelset/narrow_band.h"
 
 namespace curvflow::levelset {
 
@@ -65,6 +66,8 @@ struct EvolverParams {
     int halfWidthVoxels = 0;
     /// Eikonal renormalisation iterations of OpenVDB's LevelSetTracker per renormalisation.
     int renormIterations = 1;
+    /// Upwind scheme of those iterations (every method, every renormalisation it makes).
+    RenormScheme renormScheme = RenormScheme::Hjweno5;
     /// "iso", "aniso": renormalise (and rebuild the band) after every K-th iteration, counted
     /// from iteration 0, and also after any iteration that brought the interface within
     /// halfWidth - 1.5 voxels of the band's edge or raised the total-curvature energy (so the

@@ -27,13 +27,33 @@ void checkLevelSet(const openvdb::FloatGrid& phi) {
     CF_CHECK(ConfigError, phi.voxelSize()[0] > 0.0, "level set voxel size must be > 0");
 }
 
-void configure(Tracker& tracker, int iterations, bool threaded) {
-    tracker.setSpatialScheme(openvdb::math::HJWENO5_BIAS);
+void configure(Tracker& tracker, int iterations, bool threaded,
+               RenormScheme scheme = RenormScheme::Hjweno5) {
+    tracker.setSpatialScheme(scheme == RenormScheme::Second  ? openvdb::math::SECOND_BIAS
+                             : scheme == RenormScheme::First ? openvdb::math::FIRST_BIAS
+                                                             : openvdb::math::HJWENO5_BIAS);
     tracker.setTemporalScheme(openvdb::math::TVD_RK1);
     tracker.setNormCount(iterations);
     tracker.setGrainSize(threaded ? 1 : 0);
 }
 }  // namespace
+
+const char* renormSchemeName(RenormScheme scheme) {
+    switch (scheme) {
+        case RenormScheme::Hjweno5: return "hjweno5";
+        case RenormScheme::Second: return "second";
+        case RenormScheme::First: return "first";
+    }
+    return "unknown";
+}
+
+RenormScheme parseRenormScheme(const std::string& name) {
+    for (RenormScheme s : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+        if (name == renormSchemeName(s)) return s;
+    }
+    throw ConfigError("unknown renormalisation scheme '" + name +
+                      "' [hint: hjweno5, second or first]");
+}
 
 int bandHalfWidthVoxels(const openvdb::FloatGrid& phi) {
     const double dx = phi.voxelSize()[0];
@@ -60,16 +80,17 @@ void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded) {
     tracker.resize(static_cast<openvdb::Index>(halfWidthVoxels));
 }
 
-void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded) {
+void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded, RenormScheme scheme) {
     Tracker tracker(phi);
-    configure(tracker, std::max(1, iterations), threaded);
+    configure(tracker, std::max(1, iterations), threaded, scheme);
     tracker.track();
 }
 
-void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded) {
+void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded,
+                        RenormScheme scheme) {
     {
         Tracker tracker(phi);
-        configure(tracker, std::max(1, iterations), threaded);
+        configure(tracker, std::max(1, iterations), threaded, scheme);
         tracker.normalize();
     }
     const float bg = std::abs(phi.background());

@@ -7,7 +7,21 @@
 
 #include <openvdb/openvdb.h>
 
+#include <string>
+
 namespace curvflow::levelset {
+
+/// @brief The upwind gradient of the tracker's Eikonal renormalisation (OpenVDB's
+/// BiasedGradientScheme; we do not re-derive it). `Hjweno5` (default): fifth-order HJ-WENO.
+/// `Second`: second-order ENO, about 3x cheaper per call and more dissipative at the grid
+/// scale, which for "iso" removes more of what the flow leaves (docs/benchmarks.md).
+/// `First`: first-order upwind, cheapest, and it moves a clean sphere (a baseline).
+enum class RenormScheme { Hjweno5, Second, First };
+
+/// @brief "hjweno5", "second", "first".
+const char* renormSchemeName(RenormScheme scheme);
+/// @throw ConfigError for any other name
+RenormScheme parseRenormScheme(const std::string& name);
 
 /// @brief Stencil radius (voxels) of LevelSetTracker's HJWENO5 renormalisation: the widest
 /// stencil every evolver uses.
@@ -32,7 +46,8 @@ void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded = tr
 /// @brief Renormalise phi to a signed distance and rebuild the band around the moved
 /// interface (LevelSetTracker::track: dilate one layer, `iterations` Eikonal iterations,
 /// trim voxels beyond the half-width).
-void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
+void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
+                 RenormScheme scheme = RenormScheme::Hjweno5);
 
 /// @brief Renormalise phi to a signed distance on the band it has, keeping its topology
 /// (LevelSetTracker::normalize, the same Eikonal iterations as renormalize() without the
@@ -40,7 +55,8 @@ void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
 /// well inside the band; about 2.3x cheaper than renormalize() (docs/benchmarks.md). Every
 /// active voxel keeps its leaf and offset, but the leaf buffers are reallocated: addresses
 /// into them must be re-read.
-void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded = true);
+void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
+                        RenormScheme scheme = RenormScheme::Hjweno5);
 
 /// @brief true when every active value and the background are finite.
 bool allFinite(const openvdb::FloatGrid& phi);

@@ -78,11 +78,13 @@ struct Curve {
 
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
             double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
-            int renormEvery = levelset::EvolverParams{}.renormEvery) {
+            int renormEvery = levelset::EvolverParams{}.renormEvery,
+            levelset::RenormScheme scheme = levelset::RenormScheme::Hjweno5) {
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
     p.renormEvery = renormEvery;
+    p.renormScheme = scheme;
     p.threaded = threaded;
     auto e = levelset::makeEvolver(method, levelset::makeScene(sceneSpec), p);
     levelset::StopRules rules;
@@ -519,6 +521,53 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         }
     }
 
+    // 6. The renormalisation's upwind scheme at the default cadence (same scenes): HJWENO5
+    //    (the rows above) against second-order ENO, cheaper and more dissipative.
+    nlohmann::json schemes = nlohmann::json::array();
+    for (const char* name : {"sphere", "csg"}) {
+        std::ostringstream spec;
+        spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
+        for (const char* method : {"iso", "aniso"}) {
+            for (int n : {o.iterations, 2 * o.iterations}) {
+                for (levelset::RenormScheme scheme :
+                     {levelset::RenormScheme::Hjweno5, levelset::RenormScheme::Second}) {
+                    Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr,
+                                    levelset::EvolverParams{}.renormEvery, scheme);
+                    r.method = std::string(method) + "/renorm-scheme=" +
+                               levelset::renormSchemeName(scheme);
+                    show(r);
+                    schemes.push_back({{"scene", spec.str()}, {"method", method},
+                                       {"renorm_scheme", levelset::renormSchemeName(scheme)},
+                                       {"iterations", n},
+                                       {"ms_per_iteration", r.msPerIteration},
+                                       {"rms_error_voxels", r.rmsErrorVoxels},
+                                       {"energy", r.energy},
+                                       {"renormalisations", r.renormalisations}});
+                }
+            }
+        }
+    }
+
+    //    And on the clean anchor sphere at dt factor 1 (as the anchor race), every scheme:
+    //    whether the scheme itself moves a surface that should stay put.
+    for (const char* method : {"iso", "aniso"}) {
+        for (levelset::RenormScheme scheme : {levelset::RenormScheme::Hjweno5,
+                                              levelset::RenormScheme::Second,
+                                              levelset::RenormScheme::First}) {
+            Row r = runOurs(sphere, method, o.iterations, 1.0, kRenorm, threaded, nullptr,
+                            levelset::EvolverParams{}.renormEvery, scheme);
+            r.method = std::string(method) + "/renorm-scheme=" + levelset::renormSchemeName(scheme);
+            show(r);
+            schemes.push_back({{"scene", sphere}, {"method", method},
+                               {"renorm_scheme", levelset::renormSchemeName(scheme)},
+                               {"iterations", o.iterations},
+                               {"ms_per_iteration", r.msPerIteration},
+                               {"rms_error_voxels", r.rmsErrorVoxels},
+                               {"energy", r.energy},
+                               {"renormalisations", r.renormalisations}});
+        }
+    }
+
     const double ratio2 = ours2.msPerIteration / vdb.msPerIteration;
     const double ratio3 = ours3.msPerIteration / vdb.msPerIteration;
     const double scaling = rHi.msPerIteration / rLo.msPerIteration;
@@ -560,6 +609,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     res["iso_resolution_doubling_cost"] = scaling;
     res["iso_ms_per_iteration_radius40"] = oursIso.msPerIteration;
     res["renorm_cadence"] = cadence;
+    res["renorm_scheme"] = schemes;
     res["itk_available"] = haveItk;
     if (!haveItk) {
         res["itk_reason"] = o.noItk ? "--no-itk" : "curvflow-itk-smooth not found (ITK 5.2 absent at build time?)";

@@ -44,6 +44,7 @@ struct SmoothOptions {
     int refitIterations = levelset::EvolverParams{}.refitIterations;
     int renormIterations = levelset::EvolverParams{}.renormIterations;
     int renormEvery = levelset::EvolverParams{}.renormEvery;
+    std::string renormScheme = "hjweno5";
     int bandWidth = 0;
     double rmsTolerance = 0.0;
     double energyGrowth = levelset::StopRules{}.energyGrowthTolerance;
@@ -95,6 +96,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
     CF_CHECK(ConfigError, o.inside == "higher" || o.inside == "lower", "--inside '", o.inside,
              "': expected lower or higher");
+    const levelset::RenormScheme renormScheme = levelset::parseRenormScheme(o.renormScheme);
     Manifest manifest("smooth", global);
     manifest.recordOptions(app);
 
@@ -114,6 +116,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.refitIterations = o.refitIterations;
     params.renormIterations = o.renormIterations;
     params.renormEvery = o.renormEvery;
+    params.renormScheme = renormScheme;
     params.halfWidthVoxels = o.bandWidth;
     params.threaded = global.effectiveThreads() > 1;
     auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
@@ -214,6 +217,9 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--renorm-every", o->renormEvery,
                     "iso/aniso: renormalise after every K-th iteration (and when the interface "
                     "nears the band's edge)");
+    app->add_option("--renorm-scheme", o->renormScheme,
+                    "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
+                    "dissipative) or first");
     app->add_option("--band-width", o->bandWidth, "band half-width in voxels (0: derived)");
     app->add_option("--rms-tol", o->rmsTolerance, "stop when the RMS change falls below (voxels)");
     app->add_option("--energy-growth", o->energyGrowth,

@@ -4,9 +4,11 @@
 /// statuses, stop rules, thread-count independence. Small grids (24-48 voxels).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <vector>
 
 #include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
@@ -426,6 +428,51 @@ TEST(Evolver, RenormalisesInPlaceUntilTheInterfaceNearsTheBandEdgeThenRebuilds) 
     const openvdb::FloatGrid::Ptr before = f->grid().deepCopy();
     f->step(f->dt());
     EXPECT_FALSE(sameTopology(*before, f->grid()));
+}
+
+TEST(NarrowBand, RenormSchemesParseAndEachRestoresADistance) {
+    EXPECT_EQ(parseRenormScheme("hjweno5"), RenormScheme::Hjweno5);
+    EXPECT_EQ(parseRenormScheme("second"), RenormScheme::Second);
+    EXPECT_EQ(parseRenormScheme("first"), RenormScheme::First);
+    for (RenormScheme s : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+        EXPECT_EQ(parseRenormScheme(renormSchemeName(s)), s);
+    }
+    EXPECT_THROW(parseRenormScheme("weno3"), ConfigError);
+    // Each scheme takes a distance stretched by 1.3 back towards |grad phi| = 1, and the
+    // schemes are different computations (the grids differ).
+    openvdb::FloatGrid::Ptr base = makeScene("sphere,voxels=32");
+    resizeBand(*base, 4);
+    for (auto it = base->beginValueOn(); it; ++it) it.setValue(*it * 1.3f);
+    std::vector<openvdb::FloatGrid::Ptr> out;
+    for (RenormScheme s : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+        openvdb::FloatGrid::Ptr g = base->deepCopy();
+        renormalizeInPlace(*g, 20, false, s);
+        const double dx = g->voxelSize()[0];
+        auto acc = g->getConstAccessor();
+        double worst = 0.0;
+        for (auto it = g->cbeginValueOn(); it; ++it) {
+            if (!(std::abs(*it) < dx)) continue;
+            openvdb::Vec3d grad;
+            for (int a = 0; a < 3; ++a) {
+                openvdb::Coord m = it.getCoord(), q = it.getCoord();
+                m[a] -= 1;
+                q[a] += 1;
+                grad[a] = (acc.getValue(q) - acc.getValue(m)) / (2.0 * dx);
+            }
+            worst = std::max(worst, std::abs(grad.length() - 1.0));
+        }
+        EXPECT_LT(worst, 0.15) << renormSchemeName(s);
+        out.push_back(g);
+    }
+    auto differ = [](const openvdb::FloatGrid& a, const openvdb::FloatGrid& b) {
+        auto acc = b.getConstAccessor();
+        for (auto it = a.cbeginValueOn(); it; ++it) {
+            if (acc.getValue(it.getCoord()) != *it) return true;
+        }
+        return false;
+    };
+    EXPECT_TRUE(differ(*out[0], *out[1]));
+    EXPECT_TRUE(differ(*out[1], *out[2]));
 }
 
 TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
