@@ -438,6 +438,17 @@ __attribute__((target("avx2"))) inline __m256 laneMask(unsigned bits) {
     return _mm256_castsi256_ps(_mm256_cmpeq_epi32(b, bit));
 }
 
+/// The rows holding the six face neighbours of row r (-x, +x, -y, +y, -z, +z) and, per face,
+/// the lanes whose neighbour is an inner voxel.
+__attribute__((target("avx2"))) inline void rowFaces(const InnerRows& rows, std::size_t r,
+                                                     std::int32_t q[6], __m256 mask[6]) {
+    const unsigned own = rows.lanes[r];
+    for (int f = 0; f < 6; ++f) q[f] = rows.nb[std::size_t(f)][r];
+    for (int f = 0; f < 4; ++f) mask[f] = laneMask(rows.lanes[std::size_t(q[f])]);
+    mask[4] = laneMask(((own << 1) | (unsigned(rows.lanes[std::size_t(q[4])]) >> 7)) & 0xffu);
+    mask[5] = laneMask((own >> 1) | ((unsigned(rows.lanes[std::size_t(q[5])]) & 1u) << 7));
+}
+
 /// The -x, +x, -y, +y, -z, +z neighbours of the eight voxels `c` of one row of `field` (row
 /// layout), whose neighbour rows are q; a neighbour outside the inner band (mask clear)
 /// reads as the voxel itself.
@@ -469,12 +480,9 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
                  zero = _mm256_setzero_ps();
     for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
         const unsigned own = rows.lanes[r];
-        const std::int32_t q[6] = {rows.nb[0][r], rows.nb[1][r], rows.nb[2][r],
-                                   rows.nb[3][r], rows.nb[4][r], rows.nb[5][r]};
+        std::int32_t q[6];
         __m256 mask[6];
-        for (int f = 0; f < 4; ++f) mask[f] = laneMask(rows.lanes[std::size_t(q[f])]);
-        mask[4] = laneMask(((own << 1) | (unsigned(rows.lanes[std::size_t(q[4])]) >> 7)) & 0xffu);
-        mask[5] = laneMask((own >> 1) | ((unsigned(rows.lanes[std::size_t(q[5])]) & 1u) << 7));
+        rowFaces(rows, r, q, mask);
         __m256 c[3], flux[3];
         for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(in[k] + 8 * r);
         if (!g) {
@@ -513,50 +521,63 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
         _mm256_storeu_ps(to[2] + 8 * r, _mm256_blendv_ps(c[2], _mm256_mul_ps(z, inv), ok));
     }
 }
-#endif
 
-/// Scratch of the row-layout diffusion.
-struct RowScratch {
-    NormalField a, b;
-    std::vector<float> g;
-};
+/// InnerBand::axisDiff for the eight voxels `c` of one row of `field` along axis a: central,
+/// one-sided where one neighbour is missing, 0 where both are (the same float operations).
+__attribute__((target("avx2"))) inline __m256 rowAxisDiff(const float* field, __m256 c, int a,
+                                                          const std::int32_t q[6],
+                                                          const __m256 mask[6]) {
+    __m256 nbv[6];
+    rowNeighbours(field, c, q, mask, nbv);
+    const __m256 d = _mm256_sub_ps(nbv[2 * a + 1], nbv[2 * a]);
+    const __m256 both = _mm256_and_ps(mask[2 * a], mask[2 * a + 1]);
+    return _mm256_blendv_ps(d, _mm256_mul_ps(d, _mm256_set1_ps(0.5f)), both);
+}
 
-/// `iterations` sub-steps of diffuseStep over the inner band. g empty: conductance 1.
-/// `next` is scratch. `rows`: run the AVX2 row kernel on them (same results; only where the
-/// CPU has AVX2), else the scalar kernel.
-void diffuseNormals(const InnerBand& inner, const InnerRows* rows, const std::vector<float>& g,
-                    int iterations, bool threaded, NormalField& normals, NormalField& next,
-                    RowScratch& rs) {
-    if (iterations <= 0) return;
-#if CURVFLOW_X86
-    if (rows) {
-        const std::size_t n8 = 8 * rows->rows();
-        rs.a.resize(n8);
-        rs.b.resize(n8);
-        rows->scatter(normals.x.data(), rs.a.x.data(), threaded);
-        rows->scatter(normals.y.data(), rs.a.y.data(), threaded);
-        rows->scatter(normals.z.data(), rs.a.z.data(), threaded);
-        const float* gv = nullptr;
-        if (!g.empty()) {
-            rs.g.resize(n8);
-            rows->scatter(g.data(), rs.g.data(), threaded);
-            gv = rs.g.data();
+/// conductance() and divergence() on rows [b, e) of fields in row layout: g (if not null)
+/// from `reg`, div N (if not null) from `n`. The same float operations in the same order;
+/// std::exp lane by lane. Lanes that are not inner voxels get 0.
+__attribute__((target("avx2"))) void conductanceAndDivergenceRows(
+    const InnerRows& rows, const NormalField* reg, float inv2mu2, float* g, const NormalField* n,
+    float invDx, float* div, std::size_t b, std::size_t e) {
+    for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
+        std::int32_t q[6];
+        __m256 mask[6];
+        rowFaces(rows, r, q, mask);
+        const __m256 own = laneMask(rows.lanes[r]);
+        if (g) {
+            const float* comp[3] = {reg->x.data(), reg->y.data(), reg->z.data()};
+            __m256 c[3];
+            for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(comp[k] + 8 * r);
+            __m256 v2 = _mm256_setzero_ps();
+            for (int a = 0; a < 3; ++a) {
+                for (int k = 0; k < 3; ++k) {
+                    const __m256 d = rowAxisDiff(comp[k], c[k], a, q, mask);
+                    v2 = _mm256_add_ps(v2, _mm256_mul_ps(d, d));
+                }
+            }
+            alignas(32) float t[8];
+            _mm256_store_ps(t, _mm256_mul_ps(_mm256_xor_ps(v2, _mm256_set1_ps(-0.f)),
+                                             _mm256_set1_ps(inv2mu2)));
+            for (float& x : t) x = std::exp(x);
+            _mm256_storeu_ps(g + 8 * r, _mm256_and_ps(_mm256_load_ps(t), own));
         }
-        for (int iter = 0; iter < iterations; ++iter) {
-            forEachBlock(rows->rows(), threaded, [&](std::size_t b, std::size_t e) {
-                diffuseRowsAvx2(*rows, gv, rs.a, rs.b, b, e);
-            });
-            std::swap(rs.a, rs.b);
+        if (div) {
+            const float* comp[3] = {n->x.data(), n->y.data(), n->z.data()};
+            __m256 d = _mm256_setzero_ps();
+            for (int a = 0; a < 3; ++a) {
+                d = _mm256_add_ps(d, rowAxisDiff(comp[a], _mm256_loadu_ps(comp[a] + 8 * r), a, q, mask));
+            }
+            _mm256_storeu_ps(div + 8 * r, _mm256_and_ps(_mm256_mul_ps(d, _mm256_set1_ps(invDx)), own));
         }
-        rows->gather(rs.a.x.data(), normals.x.data(), threaded);
-        rows->gather(rs.a.y.data(), normals.y.data(), threaded);
-        rows->gather(rs.a.z.data(), normals.z.data(), threaded);
-        return;
     }
-#else
-    (void)rows;
-    (void)rs;
+}
 #endif
+
+/// `iterations` sub-steps of diffuseStep over the inner band (the scalar kernel). g empty:
+/// conductance 1. `next` is scratch.
+void diffuseNormals(const InnerBand& inner, const std::vector<float>& g, int iterations,
+                    bool threaded, NormalField& normals, NormalField& next) {
     next.resize(normals.size());
     const float* gv = g.empty() ? nullptr : g.data();
     for (int iter = 0; iter < iterations; ++iter) {
@@ -566,6 +587,69 @@ void diffuseNormals(const InnerBand& inner, const InnerRows* rows, const std::ve
         std::swap(normals, next);
     }
 }
+
+/// Fields of the row pipeline, in row layout (8 floats per row).
+struct RowScratch {
+    NormalField n, regularised, next;
+    std::vector<float> g, div;
+};
+
+#if CURVFLOW_X86
+/// `iterations` sub-steps of diffuseRowsAvx2 on `n` (row layout); g null: conductance 1.
+void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool threaded,
+                 NormalField& n, NormalField& next) {
+    next.resize(n.size());
+    for (int iter = 0; iter < iterations; ++iter) {
+        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+            diffuseRowsAvx2(rows, g, n, next, b, e);
+        });
+        std::swap(n, next);
+    }
+}
+
+/// Step 2 and the divergences of step 3 on rows (the AVX2 pipeline): N0 is scattered into rows
+/// once; div N0 is taken there; "aniso" diffuses a copy isotropically (the regularisation) and
+/// measures its conductance g there; N is diffused (with g); div N is taken on the rows. Only
+/// g, div N0 and div N go back to the inner band's order. Every step is the scalar path's
+/// computation (conductance, divergence, diffuseStep) on the same values: the same bits (tested).
+void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool anisotropic,
+                        const EvolverParams& params, double dx, bool threaded, RowScratch& rs,
+                        std::vector<float>& g, std::vector<float>& divTarget,
+                        std::vector<float>& divNow) {
+    const std::size_t n8 = 8 * rows.rows(), count = n0.size();
+    rs.n.resize(n8);
+    rows.scatter(n0.x.data(), rs.n.x.data(), threaded);
+    rows.scatter(n0.y.data(), rs.n.y.data(), threaded);
+    rows.scatter(n0.z.data(), rs.n.z.data(), threaded);
+    rs.div.resize(n8);
+    const float invDx = float(1.0 / dx);
+    auto divergenceOf = [&](const NormalField& n, std::vector<float>& out) {
+        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+            conductanceAndDivergenceRows(rows, nullptr, 0.f, nullptr, &n, invDx, rs.div.data(), b, e);
+        });
+        out.resize(count);
+        rows.gather(rs.div.data(), out.data(), threaded);
+    };
+    divergenceOf(rs.n, divNow);
+    const float* gv = nullptr;
+    if (anisotropic) {
+        rs.regularised = rs.n;
+        diffuseRows(rows, nullptr, params.regularizationIterations, threaded, rs.regularised,
+                    rs.next);
+        rs.g.resize(n8);
+        const float inv2mu2 = float(1.0 / (2.0 * params.conductance * params.conductance));
+        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+            conductanceAndDivergenceRows(rows, &rs.regularised, inv2mu2, rs.g.data(), nullptr,
+                                         0.f, nullptr, b, e);
+        });
+        g.resize(count);
+        rows.gather(rs.g.data(), g.data(), threaded);
+        gv = rs.g.data();
+    }
+    diffuseRows(rows, gv, params.normalIterations, threaded, rs.n, rs.next);
+    divergenceOf(rs.n, divTarget);
+}
+#endif
 
 /// Perona-Malik conductance on the normals' variation per voxel, v^2 = sum_a |dN/da|^2
 /// (index units, so v is about the angle the normal turns per voxel): g = exp(-v^2/(2 mu^2)).
@@ -698,28 +782,36 @@ protected:
             rows = &mRows;
         }
         computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
-        mNormals = mN0;
 
-        // 2. Process the normals (anisotropic: conductance from a regularised copy).
+        // 2. Process the normals (anisotropic: conductance from a regularised copy), and take
+        //    div N (the refit's target) and div N0 (its first current value).
         mG.clear();
-        if (mAnisotropic) {
-            mRegularised = mN0;
-            diffuseNormals(mInner, rows, {}, mParams.regularizationIterations, threaded,
-                           mRegularised, mScratch, mRowScratch);
-            conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
+#if CURVFLOW_X86
+        if (rows) {
+            processNormalsRows(*rows, mN0, mAnisotropic, mParams, dx, threaded, mRowScratch, mG,
+                               mDivTarget, mDivNow);
         }
-        diffuseNormals(mInner, rows, mG, mParams.normalIterations, threaded, mNormals, mScratch,
-                       mRowScratch);
+#endif
+        if (!rows) {
+            mNormals = mN0;
+            if (mAnisotropic) {
+                mRegularised = mN0;
+                diffuseNormals(mInner, {}, mParams.regularizationIterations, threaded,
+                               mRegularised, mScratch);
+                conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
+            }
+            diffuseNormals(mInner, mG, mParams.normalIterations, threaded, mNormals, mScratch);
+            divergence(mInner, mNormals, dx, threaded, mDivTarget);
+        }
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
-        divergence(mInner, mNormals, dx, threaded, mDivTarget);
         mIncrement.resize(mInner.size());
         double sumSq = 0.0;
         maxChange = 0.0;
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
-            divergence(mInner, mN0, dx, threaded, mDivNow);
+            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mDivNow);
             if (mAnisotropic) {
                 compactCurvature(mBand, mInner, dx, kRippleBand * dx, threaded, mKappaC);
             }
