@@ -11,6 +11,7 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <tuple>
 
 namespace curvflow::curvature {
 
@@ -34,21 +35,48 @@ bool alreadyCoherent(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
     if (count < 2) return true;
     constexpr std::size_t kPairs = 1024;
     const std::size_t pairs = std::min(kPairs, count - 1);
-    auto leafOf = [&](std::size_t i, std::int64_t c[3]) {
+    auto cellOf = [&](std::size_t i, std::int64_t c[3]) {
         const Eigen::Vector3d x = J * pointsWorld[i] + offset;
         for (int a = 0; a < 3; ++a) {
             if (!(std::abs(x[a]) < 1e9)) return false;
-            c[a] = floorToInt(x[a]) >> 3;
+            c[a] = floorToInt(x[a]);
         }
         return true;
     };
-    std::size_t same = 0;
+    std::size_t same = 0, ascendingZyx = 0, ascendingXyz = 0;
+    std::int64_t lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = std::numeric_limits<std::int64_t>::max();
+        hi[a] = std::numeric_limits<std::int64_t>::min();
+    }
     for (std::size_t p = 0; p < pairs; ++p) {
         const std::size_t i = (count - 1) * p / pairs;
         std::int64_t a[3], b[3];
-        if (leafOf(i, a) && leafOf(i + 1, b) && a[0] == b[0] && a[1] == b[1] && a[2] == b[2]) ++same;
+        if (!cellOf(i, a) || !cellOf(i + 1, b)) continue;
+        if ((a[0] >> 3) == (b[0] >> 3) && (a[1] >> 3) == (b[1] >> 3) && (a[2] >> 3) == (b[2] >> 3)) {
+            ++same;
+        }
+        ascendingZyx += std::make_tuple(a[2], a[1], a[0]) <= std::make_tuple(b[2], b[1], b[0]);
+        ascendingXyz += std::make_tuple(a[0], a[1], a[2]) <= std::make_tuple(b[0], b[1], b[2]);
+        for (int k = 0; k < 3; ++k) {
+            lo[k] = std::min({lo[k], a[k], b[k]});
+            hi[k] = std::max({hi[k], a[k], b[k]});
+        }
     }
-    return 2 * same >= pairs;
+    if (2 * same >= pairs) return true;
+    // A raster order (sorted by cell, z then y then x, or x then y then z) sweeps the volume
+    // slab by slab: a footprint's data was fetched by the rows just before it, as long as a
+    // slab of 8 planes of the sweep fits in cache. Measured on a cell-sorted list of 200 000
+    // points in 161^3 (docs/benchmarks.md): 206 ns per probe kept in order against 260 ns in
+    // Morton order (the sort, and the random point reads and row writes it brings).
+    constexpr double kSlabBytes = 4.0 * (1 << 20);
+    auto slab = [&](int u, int v) {
+        return 8.0 * sizeof(float) * double(hi[u] - lo[u] + 1) * double(hi[v] - lo[v] + 1);
+    };
+    const std::size_t most = pairs - pairs / 10;
+    if (ascendingZyx >= most && hi[0] >= lo[0] && slab(0, 1) <= kSlabBytes) return true;
+    if (ascendingXyz >= most && hi[1] >= lo[1] && slab(1, 2) <= kSlabBytes) return true;
+    return false;
 }
 
 LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,

@@ -54,9 +54,11 @@ private:
 };
 
 /// @brief Whether the points are already coherent, so that sorting them would cost more than
-/// it saves: at least half of up to 1024 evenly spread consecutive pairs lie in one 8^3
-/// block of cells (one leaf). Random points in any volume larger than a few leaves are not;
-/// points along rays, band voxels or a cell-sorted list are.
+/// it saves. Of up to 1024 evenly spread consecutive pairs, either at least half lie in one
+/// 8^3 block of cells (one leaf), or at least 90 % are in ascending raster order of their
+/// index-space cells ((z, y, x) or (x, y, z) lexicographic) and 8 planes of that sweep (of the
+/// points' extent) take at most 4 MB of floats. Random points in any volume larger than a few
+/// leaves are not coherent; points along rays, band voxels and cell-sorted lists are.
 bool alreadyCoherent(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
                      const Eigen::Vector3d* pointsWorld, std::size_t count);
 

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <tuple>
 
 #include "curvature/fields.h"
 #include "curvature/kernel.h"
@@ -148,4 +149,34 @@ TEST(LocalityOrder, RandomPointsAreNotCoherentSortedOnesAre) {
     std::vector<Eigen::Vector3d> ray(5000);
     for (std::size_t k = 0; k < ray.size(); ++k) ray[k] = Eigen::Vector3d(-0.9, 0.1, 0.2) + 3.6e-4 * k * Eigen::Vector3d(1, 0.2, 0.1);
     EXPECT_TRUE(alreadyCoherent(J, offset, ray.data(), ray.size()));
+}
+
+TEST(LocalityOrder, ARasterSortedListIsKeptWhenItsSweepFitsInCache) {
+    // Random points sorted by cell in (z, y, x) and in (x, y, z) order: coherent in a 161^3
+    // volume (8 planes of 161 x 161 floats: 0.8 MB), not in a 4000^3 one (512 MB), and not
+    // once shuffled.
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    std::vector<Eigen::Vector3d> pts(20000);
+    for (auto& p : pts) p = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    for (double cellsAcross : {161.0, 4000.0}) {
+        const Eigen::Matrix3d J = Eigen::Matrix3d::Identity() * (cellsAcross / 2.0);
+        const Eigen::Vector3d offset = Eigen::Vector3d::Constant(cellsAcross / 2.0);
+        auto cell = [&](const Eigen::Vector3d& p) {
+            const Eigen::Vector3d x = J * p + offset;
+            return Eigen::Vector3i(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
+        };
+        for (bool zyx : {true, false}) {
+            std::vector<Eigen::Vector3d> sorted = pts;
+            std::sort(sorted.begin(), sorted.end(), [&](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+                const Eigen::Vector3i ca = cell(a), cb = cell(b);
+                return zyx ? std::make_tuple(ca[2], ca[1], ca[0]) < std::make_tuple(cb[2], cb[1], cb[0])
+                           : std::make_tuple(ca[0], ca[1], ca[2]) < std::make_tuple(cb[0], cb[1], cb[2]);
+            });
+            EXPECT_EQ(alreadyCoherent(J, offset, sorted.data(), sorted.size()), cellsAcross < 1000.0)
+                << cellsAcross << (zyx ? " zyx" : " xyz");
+            std::shuffle(sorted.begin(), sorted.end(), rng);
+            EXPECT_FALSE(alreadyCoherent(J, offset, sorted.data(), sorted.size())) << cellsAcross;
+        }
+    }
 }
