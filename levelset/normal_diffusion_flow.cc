@@ -292,14 +292,16 @@ struct InnerRows {
     /// rows holding the -x, +x, -y, +y neighbours (same lanes) and the -z, +z rows (the
     /// rows continuing this one into the leaves below and above in z)
     std::array<std::vector<std::int32_t>, 6> nb;
-    std::vector<std::int32_t> rowOfKey;  ///< scratch: leaf * 64 + x * 8 + y -> row, 0: none
+    /// scratch: leaf * 64 + x * 8 + y -> row, 0: none (all 0 between builds: only the keys
+    /// of the rows are set, and reset at the end, so no band-sized clear per step)
+    std::vector<std::int32_t> rowOfKey;
 
     std::size_t rows() const { return lanes.size(); }
 
     void build(const FlatBand& band, const InnerBand& inner, bool threaded) {
         lanes.assign(1, 0);
         first.assign(1, 0);
-        rowOfKey.assign(band.leafFace.size() * 64, 0);
+        if (rowOfKey.size() != band.leafFace.size() * 64) rowOfKey.assign(band.leafFace.size() * 64, 0);
         std::uint32_t lastKey = ~0u;
         for (std::size_t k = 0; k < inner.size(); ++k) {
             const std::uint32_t s = band.slot[std::size_t(inner.full[k])];
@@ -332,6 +334,9 @@ struct InnerRows {
                 nb[5][r] = at(face[5], x, y);
             }
         });
+        for (std::size_t r = 1; r < lanes.size(); ++r) {
+            rowOfKey[band.slot[std::size_t(inner.full[std::size_t(first[r])])] >> 3] = 0;
+        }
     }
 
     /// Compact (inner-index) values into rows of 8 (zero in lanes that are not inner).
