@@ -498,9 +498,20 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     f << "sphere,voxels=" << o.voxels / 2 << ",noise=" << o.noise;
     show(runOurs(f.str(), "fourth", o.iterations, 0.9, kRenorm, threaded));
 
-    // 5. Speed against accuracy of the renormalisation cadence (iso and aniso, noisy sphere
-    //    and csg): error and energy after n and 2n iterations for renormEvery 1, 2, 4, 8.
-    nlohmann::json cadence = nlohmann::json::array();
+    // One run of a speed-against-accuracy study, as a manifest entry: `what` names its setting.
+    auto studyEntry = [](const std::string& scene, const char* method, const char* key,
+                         const nlohmann::json& what, int n, const Row& r) {
+        return nlohmann::json{{"scene", scene}, {"method", method}, {key, what},
+                              {"iterations", n}, {"ms_per_iteration", r.msPerIteration},
+                              {"rms_error_voxels", r.rmsErrorVoxels}, {"energy", r.energy},
+                              {"renormalisations", r.renormalisations}};
+    };
+
+    // 5. Speed against accuracy of the renormalisation (iso and aniso, noisy sphere and csg,
+    //    error and energy after n and 2n iterations): its cadence, renormEvery 1, 2, 4, 8; and
+    //    its upwind scheme at the default cadence, HJWENO5 against second-order ENO (cheaper,
+    //    more dissipative).
+    nlohmann::json cadence = nlohmann::json::array(), schemes = nlohmann::json::array();
     for (const char* name : {"sphere", "csg"}) {
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
@@ -510,25 +521,8 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                     Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr, k);
                     r.method = std::string(method) + "/renorm-every=" + std::to_string(k);
                     show(r);
-                    cadence.push_back({{"scene", spec.str()}, {"method", method},
-                                       {"renorm_every", k}, {"iterations", n},
-                                       {"ms_per_iteration", r.msPerIteration},
-                                       {"rms_error_voxels", r.rmsErrorVoxels},
-                                       {"energy", r.energy},
-                                       {"renormalisations", r.renormalisations}});
+                    cadence.push_back(studyEntry(spec.str(), method, "renorm_every", k, n, r));
                 }
-            }
-        }
-    }
-
-    // 6. The renormalisation's upwind scheme at the default cadence (same scenes): HJWENO5
-    //    (the rows above) against second-order ENO, cheaper and more dissipative.
-    nlohmann::json schemes = nlohmann::json::array();
-    for (const char* name : {"sphere", "csg"}) {
-        std::ostringstream spec;
-        spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
-        for (const char* method : {"iso", "aniso"}) {
-            for (int n : {o.iterations, 2 * o.iterations}) {
                 for (levelset::RenormScheme scheme :
                      {levelset::RenormScheme::Hjweno5, levelset::RenormScheme::Second}) {
                     Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr,
@@ -536,13 +530,8 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                     r.method = std::string(method) + "/renorm-scheme=" +
                                levelset::renormSchemeName(scheme);
                     show(r);
-                    schemes.push_back({{"scene", spec.str()}, {"method", method},
-                                       {"renorm_scheme", levelset::renormSchemeName(scheme)},
-                                       {"iterations", n},
-                                       {"ms_per_iteration", r.msPerIteration},
-                                       {"rms_error_voxels", r.rmsErrorVoxels},
-                                       {"energy", r.energy},
-                                       {"renormalisations", r.renormalisations}});
+                    schemes.push_back(studyEntry(spec.str(), method, "renorm_scheme",
+                                                 levelset::renormSchemeName(scheme), n, r));
                 }
             }
         }
@@ -558,13 +547,8 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                             levelset::EvolverParams{}.renormEvery, scheme);
             r.method = std::string(method) + "/renorm-scheme=" + levelset::renormSchemeName(scheme);
             show(r);
-            schemes.push_back({{"scene", sphere}, {"method", method},
-                               {"renorm_scheme", levelset::renormSchemeName(scheme)},
-                               {"iterations", o.iterations},
-                               {"ms_per_iteration", r.msPerIteration},
-                               {"rms_error_voxels", r.rmsErrorVoxels},
-                               {"energy", r.energy},
-                               {"renormalisations", r.renormalisations}});
+            schemes.push_back(studyEntry(sphere, method, "renorm_scheme",
+                                         levelset::renormSchemeName(scheme), o.iterations, r));
         }
     }
 

@@ -430,6 +430,27 @@ TEST(Evolver, RenormalisesInPlaceUntilTheInterfaceNearsTheBandEdgeThenRebuilds) 
     EXPECT_FALSE(sameTopology(*before, f->grid()));
 }
 
+namespace {
+/// | |grad phi| - 1 | (central differences) at every active voxel with |phi| < within voxels.
+std::vector<double> gradNormErrors(const openvdb::FloatGrid& g, double withinVoxels) {
+    const double dx = g.voxelSize()[0];
+    auto acc = g.getConstAccessor();
+    std::vector<double> out;
+    for (auto it = g.cbeginValueOn(); it; ++it) {
+        if (!(std::abs(*it) < withinVoxels * dx)) continue;
+        openvdb::Vec3d grad;
+        for (int a = 0; a < 3; ++a) {
+            openvdb::Coord m = it.getCoord(), q = it.getCoord();
+            m[a] -= 1;
+            q[a] += 1;
+            grad[a] = (acc.getValue(q) - acc.getValue(m)) / (2.0 * dx);
+        }
+        out.push_back(std::abs(grad.length() - 1.0));
+    }
+    return out;
+}
+}  // namespace
+
 TEST(NarrowBand, RenormSchemesParseAndEachRestoresADistance) {
     EXPECT_EQ(parseRenormScheme("hjweno5"), RenormScheme::Hjweno5);
     EXPECT_EQ(parseRenormScheme("second"), RenormScheme::Second);
@@ -447,21 +468,9 @@ TEST(NarrowBand, RenormSchemesParseAndEachRestoresADistance) {
     for (RenormScheme s : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
         openvdb::FloatGrid::Ptr g = base->deepCopy();
         renormalizeInPlace(*g, 20, false, s);
-        const double dx = g->voxelSize()[0];
-        auto acc = g->getConstAccessor();
-        double worst = 0.0;
-        for (auto it = g->cbeginValueOn(); it; ++it) {
-            if (!(std::abs(*it) < dx)) continue;
-            openvdb::Vec3d grad;
-            for (int a = 0; a < 3; ++a) {
-                openvdb::Coord m = it.getCoord(), q = it.getCoord();
-                m[a] -= 1;
-                q[a] += 1;
-                grad[a] = (acc.getValue(q) - acc.getValue(m)) / (2.0 * dx);
-            }
-            worst = std::max(worst, std::abs(grad.length() - 1.0));
-        }
-        EXPECT_LT(worst, 0.15) << renormSchemeName(s);
+        const std::vector<double> e = gradNormErrors(*g, 1.0);
+        ASSERT_FALSE(e.empty());
+        EXPECT_LT(*std::max_element(e.begin(), e.end()), 0.15) << renormSchemeName(s);
         out.push_back(g);
     }
     auto differ = [](const openvdb::FloatGrid& a, const openvdb::FloatGrid& b) {
@@ -487,22 +496,10 @@ TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
     renormalizeInPlace(*phi, 20, false);
     EXPECT_TRUE(phi->tree().hasSameTopology(stretched->tree()));
     auto gradError = [&](const openvdb::FloatGrid& g) {  // mean | |grad phi| - 1 | near phi = 0
-        auto acc = g.getConstAccessor();
+        const std::vector<double> e = gradNormErrors(g, 2.0);
         double sum = 0.0;
-        int n = 0;
-        for (auto it = g.cbeginValueOn(); it; ++it) {
-            if (!(std::abs(*it) < 2.0 * dx)) continue;
-            openvdb::Vec3d grad;
-            for (int a = 0; a < 3; ++a) {
-                openvdb::Coord m = it.getCoord(), q = it.getCoord();
-                m[a] -= 1;
-                q[a] += 1;
-                grad[a] = (acc.getValue(q) - acc.getValue(m)) / (2.0 * dx);
-            }
-            sum += std::abs(grad.length() - 1.0);
-            ++n;
-        }
-        return sum / n;
+        for (double v : e) sum += v;
+        return sum / double(e.size());
     };
     EXPECT_GT(gradError(*stretched), 0.25);
     EXPECT_LT(gradError(*phi), 0.05);
