@@ -61,7 +61,7 @@ StepStats Evolver::step(double dt) {
         const bool keep = renormalizationKeepsBand();
         if (keep) {
             renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded,
-                               mParams.renormScheme);
+                               mParams.renormScheme, &mRenormScratch);
         } else {
             renormalize(*mGrid, mParams.renormIterations, mParams.threaded, mParams.renormScheme);
         }

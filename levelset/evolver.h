@@ -170,8 +170,8 @@ protected:
     /// the band is rebuilt around the interface every time (renormalize()).
     virtual bool renormalizationKeepsBand() const { return false; }
     /// @brief Called after each renormalisation. `topologyChanged`: the band was rebuilt
-    /// (voxels added and removed); otherwise only the values and the leaf buffers' addresses
-    /// changed.
+    /// (voxels added and removed); otherwise only the values changed (renormalizeInPlace keeps
+    /// every voxel's leaf-buffer address).
     virtual void bandRebuilt(bool /*topologyChanged*/) {}
     /// @brief true: a step that was not due to renormalise still does when it raised the
     /// total-curvature energy (then measures again). Default: false.
@@ -184,6 +184,7 @@ protected:
     double mTime = 0.0;
     double mEnergy = 0.0;      ///< energy after the last step (renormalizesWhenEnergyRises)
     bool mHaveEnergy = false;  ///< false: measure phi before the next step
+    RenormScratch mRenormScratch;  ///< kept between in-place renormalisations
 
     friend std::unique_ptr<Evolver> makeEvolver(const std::string&, openvdb::FloatGrid::Ptr,
                                                 const EvolverParams&);

@@ -1,14 +1,17 @@
 // SPDX-License-Identifier: Apache-2.0
 #include "levelset/narrow_band.h"
 
+#include <openvdb/math/Operators.h>
 #include <openvdb/tools/LevelSetTracker.h>
 #include <openvdb/tree/LeafManager.h>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 
 #include "curvature/util/error.h"
 
@@ -86,8 +89,151 @@ void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded, RenormS
     tracker.track();
 }
 
+namespace {
+using Leaf = openvdb::FloatTree::LeafNodeType;
+constexpr int kDim = int(Leaf::DIM);  // 8
+/// A leaf with a halo of kTrackerStencilRadius voxels on each of its six faces (the edges and
+/// corners of the block are never read: the upwind stencils are axis-aligned).
+constexpr int kPad = kTrackerStencilRadius;
+constexpr int kPadDim = kDim + 2 * kPad;  // 14
+constexpr int kPadStride[3] = {kPadDim * kPadDim, kPadDim, 1};
+
+/// OpenVDB's stencil interface (getValue<i, j, k>()) over a padded leaf block, so that
+/// math::ISGradientNormSqrd, OpenVDB's own upwind gradients, run unchanged on it.
+struct PaddedStencil {
+    using ValueType = float;
+    const float* center;
+    template <int i, int j, int k>
+    float getValue() const {
+        return center[i * kPadStride[0] + j * kPadStride[1] + k * kPadStride[2]];
+    }
+};
+
+/// Copy leaf `n` and the first kPad layers of its six face neighbours into `pad`. A missing
+/// neighbour leaf is a tile: every voxel there has the tile's value, which is what a tree
+/// accessor returns for it.
+void fillPadded(const Leaf& leaf, openvdb::tree::ValueAccessor<const openvdb::FloatTree>& acc,
+                float* pad) {
+    const float* src = leaf.buffer().data();
+    for (int x = 0; x < kDim; ++x) {
+        for (int y = 0; y < kDim; ++y) {
+            std::memcpy(pad + (x + kPad) * kPadStride[0] + (y + kPad) * kPadStride[1] + kPad,
+                        src + x * kDim * kDim + y * kDim, sizeof(float) * kDim);
+        }
+    }
+    const openvdb::Coord origin = leaf.origin();
+    for (int a = 0; a < 3; ++a) {
+        const int b = (a + 1) % 3, c = (a + 2) % 3;  // the face's two in-plane axes
+        const int leafStride[3] = {kDim * kDim, kDim, 1};
+        for (int side = 0; side < 2; ++side) {
+            openvdb::Coord o = origin;
+            o[a] += side ? kDim : -kDim;
+            const Leaf* other = acc.probeConstLeaf(o);
+            const float tile = other ? 0.0f : acc.getValue(o);
+            for (int layer = 0; layer < kPad; ++layer) {
+                // padded coordinate along a, and the neighbour's local coordinate there
+                const int pa = side ? kPad + kDim + layer : kPad - 1 - layer;
+                const int la = side ? layer : kDim - 1 - layer;
+                for (int u = 0; u < kDim; ++u) {
+                    for (int v = 0; v < kDim; ++v) {
+                        float* dst = pad + pa * kPadStride[a] + (u + kPad) * kPadStride[b] +
+                                     (v + kPad) * kPadStride[c];
+                        *dst = other ? other->buffer().data()[la * leafStride[a] +
+                                                              u * leafStride[b] + v * leafStride[c]]
+                                     : tile;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One explicit Euler step of the tracker's Eikonal equation at every active voxel
+/// (LevelSetTracker::Normalizer::eval with TVD_RK1, the same expressions in the same types),
+/// values written to `out` in leaf order, voxel order within a leaf.
+template <openvdb::math::BiasedGradientScheme Scheme>
+void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
+                 const openvdb::FloatTree& tree, const std::vector<std::size_t>& first,
+                 float dx, bool threaded, float* out) {
+    using Gradient = openvdb::math::ISGradientNormSqrd<Scheme>;
+    const float dt = dx * 0.3f;  // the tracker's dt for TVD_RK1
+    const float invDx = 1.0f / dx;
+    auto run = [&](const tbb::blocked_range<std::size_t>& r) {
+        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
+        alignas(64) float pad[kPadDim * kPadDim * kPadDim];
+        for (std::size_t n = r.begin(); n != r.end(); ++n) {
+            if (first[n + 1] == first[n]) continue;
+            const Leaf& leaf = leafs.leaf(n);
+            fillPadded(leaf, acc, pad);
+            float* o = out + first[n];
+            for (auto it = leaf.getValueMask().beginOn(); it; ++it) {
+                const openvdb::Index pos = it.pos();
+                const int x = int(pos >> 6), y = int((pos >> 3) & 7), z = int(pos & 7);
+                const PaddedStencil s{pad + (x + kPad) * kPadStride[0] +
+                                      (y + kPad) * kPadStride[1] + (z + kPad)};
+                const float normSqGradPhi = Gradient::result(s);
+                const float phi0 = s.getValue<0, 0, 0>();
+                float v = phi0 / (openvdb::math::Sqrt(openvdb::math::Pow2(phi0) + normSqGradPhi) +
+                                  openvdb::math::Tolerance<float>::value());
+                v = phi0 - dt * v * (openvdb::math::Sqrt(normSqGradPhi) * invDx - 1.0f);
+                *o++ = v;
+            }
+        }
+    };
+    const tbb::blocked_range<std::size_t> range(0, leafs.leafCount(), 4);
+    if (threaded) tbb::parallel_for(range, run); else run(range);
+}
+}  // namespace
+
 void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded,
-                        RenormScheme scheme) {
+                        RenormScheme scheme, RenormScratch* scratch) {
+    RenormScratch local;
+    RenormScratch& sc = scratch ? *scratch : local;
+    openvdb::tree::LeafManager<openvdb::FloatTree> leafs(phi.tree());
+    const std::size_t nLeafs = leafs.leafCount();
+    sc.first.resize(nLeafs + 1);
+    sc.first[0] = 0;
+    for (std::size_t n = 0; n < nLeafs; ++n) {
+        sc.first[n + 1] = sc.first[n] + leafs.leaf(n).onVoxelCount();
+    }
+    if (sc.values.size() < sc.first[nLeafs]) sc.values.resize(sc.first[nLeafs]);
+    const float dx = static_cast<float>(phi.voxelSize()[0]);
+    const float bg = std::abs(phi.background());
+    for (int k = 0, e = std::max(1, iterations); k < e; ++k) {
+        switch (scheme) {
+            case RenormScheme::Hjweno5:
+                eikonalStep<openvdb::math::HJWENO5_BIAS>(leafs, phi.tree(), sc.first, dx,
+                                                         threaded, sc.values.data());
+                break;
+            case RenormScheme::Second:
+                eikonalStep<openvdb::math::SECOND_BIAS>(leafs, phi.tree(), sc.first, dx,
+                                                        threaded, sc.values.data());
+                break;
+            case RenormScheme::First:
+                eikonalStep<openvdb::math::FIRST_BIAS>(leafs, phi.tree(), sc.first, dx, threaded,
+                                                       sc.values.data());
+                break;
+        }
+        // Write back once every leaf has read its neighbours' old values; after the last
+        // iteration clamp to +-background as well.
+        const bool last = k + 1 == e;
+        auto store = [&](const tbb::blocked_range<std::size_t>& r) {
+            for (std::size_t n = r.begin(); n != r.end(); ++n) {
+                Leaf& leaf = leafs.leaf(n);
+                float* data = leaf.buffer().data();
+                const float* v = sc.values.data() + sc.first[n];
+                for (auto it = leaf.getValueMask().beginOn(); it; ++it, ++v) {
+                    data[it.pos()] = last ? std::min(bg, std::max(-bg, *v)) : *v;
+                }
+            }
+        };
+        const tbb::blocked_range<std::size_t> range(0, nLeafs, 8);
+        if (threaded) tbb::parallel_for(range, store); else store(range);
+    }
+}
+
+void renormalizeInPlaceByTracker(openvdb::FloatGrid& phi, int iterations, bool threaded,
+                                 RenormScheme scheme) {
     {
         Tracker tracker(phi);
         configure(tracker, std::max(1, iterations), threaded, scheme);

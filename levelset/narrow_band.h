@@ -7,7 +7,9 @@
 
 #include <openvdb/openvdb.h>
 
+#include <cstddef>
 #include <string>
+#include <vector>
 
 namespace curvflow::levelset {
 
@@ -49,14 +51,30 @@ void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded = tr
 void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
                  RenormScheme scheme = RenormScheme::Hjweno5);
 
-/// @brief Renormalise phi to a signed distance on the band it has, keeping its topology
-/// (LevelSetTracker::normalize, the same Eikonal iterations as renormalize() without the
-/// dilation and the trim), then clamp values to +-background. Valid while the interface is
-/// well inside the band; about 2.3x cheaper than renormalize() (docs/benchmarks.md). Every
-/// active voxel keeps its leaf and offset, but the leaf buffers are reallocated: addresses
-/// into them must be re-read.
+/// @brief Scratch of renormalizeInPlace() that a caller renormalising every few steps keeps,
+/// so that the band-sized array of new values is not faulted in again each time.
+struct RenormScratch {
+    std::vector<float> values;       ///< new values of the active voxels, in leaf order
+    std::vector<std::size_t> first;  ///< index of each leaf's first active voxel; then the count
+};
+
+/// @brief Renormalise phi to a signed distance on the band it has, keeping its topology: the
+/// same Eikonal iterations as LevelSetTracker::normalize (TVD_RK1, OpenVDB's own upwind
+/// gradient math::ISGradientNormSqrd on the same 19 values, the tracker's update expression),
+/// without the dilation and the trim of renormalize(), then clamp values to +-background.
+/// The values come out bit for bit those of renormalizeInPlaceByTracker() (tested); what
+/// differs is how the stencil is read: from a padded copy of each leaf and its face
+/// neighbours instead of through tree accessors, about 3x faster (docs/benchmarks.md).
+/// Valid while the interface is well inside the band. Every active voxel keeps its leaf,
+/// offset and leaf-buffer address.
 void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
-                        RenormScheme scheme = RenormScheme::Hjweno5);
+                        RenormScheme scheme = RenormScheme::Hjweno5,
+                        RenormScratch* scratch = nullptr);
+
+/// @brief The same by LevelSetTracker::normalize itself (which reallocates the leaf buffers),
+/// then the clamp: the reference renormalizeInPlace() is tested against.
+void renormalizeInPlaceByTracker(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
+                                 RenormScheme scheme = RenormScheme::Hjweno5);
 
 /// @brief true when every active value and the background are finite.
 bool allFinite(const openvdb::FloatGrid& phi);

@@ -210,18 +210,6 @@ struct FlatBand {
         }
     }
 
-    /// Re-read the voxels' addresses after the leaf buffers were reallocated (same topology:
-    /// same leaves in the same order, same active voxels).
-    void refreshAddresses(openvdb::FloatGrid& grid, bool threaded) {
-        openvdb::tree::LeafManager<openvdb::FloatTree> leafs(grid.tree());
-        forEachLeaf(leafs.leafCount(), threaded, [&](std::size_t n) {
-            auto& leaf = leafs.leaf(n);
-            float* data = leaf.buffer().data();
-            std::size_t i = std::size_t(leafFirst[n]);
-            for (auto it = leaf.cbeginValueOn(); it; ++it, ++i) value[i] = data + it.pos();
-        });
-    }
-
     void load(bool threaded) {
         forEachBlock(size(), threaded, [&](std::size_t b, std::size_t e) {
             for (std::size_t i = b; i < e; ++i) phi[i] = *value[i];
@@ -766,9 +754,9 @@ protected:
     }
     /// Renormalising in place keeps the band while the interface is away from its edge.
     bool renormalizationKeepsBand() const override { return !mNearEdge; }
+    /// In place, the voxels keep their leaf-buffer addresses: the flat band stays valid.
     void bandRebuilt(bool topologyChanged) override {
         if (topologyChanged) mBand.nb.clear();
-        else mBand.refreshAddresses(*mGrid, mParams.threaded);
     }
     bool renormalizesWhenEnergyRises() const override { return true; }
 

@@ -509,6 +509,35 @@ TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
     for (auto it = phi->cbeginValueOn(); it; ++it) ASSERT_LE(std::abs(*it), bg);
 }
 
+TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
+    // renormalizeInPlace reads the tracker's stencil from padded leaf copies instead of tree
+    // accessors; the values must be exactly LevelSetTracker::normalize's (then the clamp), for
+    // every scheme, 1 and 3 iterations, 1 and 2 threads. The scenes have leaves without
+    // neighbours (the band's outer edge) and inside tiles next to leaves (read as the tile's
+    // value), and phi a distance stretched by 1.3 so every voxel moves.
+    for (const std::string scene : {"csg,voxels=40,noise=0.5,seed=3", "sphere,voxels=64"}) {
+        openvdb::FloatGrid::Ptr phi = makeScene(scene);
+        resizeBand(*phi, 4);
+        for (auto it = phi->beginValueOn(); it; ++it) it.setValue(*it * 1.3f);
+        ASSERT_GT(phi->tree().activeTileCount() + phi->tree().leafCount(), 0u);
+        RenormScratch scratch;
+        for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+            for (int iterations : {1, 3}) {
+                for (bool threaded : {false, true}) {
+                    const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
+                    renormalizeInPlace(*ours, iterations, threaded, scheme, &scratch);
+                    renormalizeInPlaceByTracker(*tracker, iterations, threaded, scheme);
+                    EXPECT_TRUE(ours->tree().hasSameTopology(phi->tree()));
+                    EXPECT_EQ(differingVoxels(*ours, *tracker), 0u)
+                        << scene << " " << renormSchemeName(scheme) << " x" << iterations
+                        << (threaded ? " threaded" : " serial");
+                    EXPECT_GT(differingVoxels(*ours, *phi), ours->activeVoxelCount() / 2);
+                }
+            }
+        }
+    }
+}
+
 TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
     // The state of "iso"/"aniso" is phi alone, also between renormalisations: a new evolver
     // on a copy of the grid after iteration 4 (between the renormalisations after 3 and 6)
