@@ -103,9 +103,10 @@ std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGr
              "dt factor must be > 0, got ", params.dtFactor);
     CF_CHECK(ConfigError, params.normalIterations >= 0 && params.refitIterations >= 1 &&
                               params.regularizationIterations >= 0 &&
-                              params.renormIterations >= 1 && params.renormEvery >= 1,
+                              params.renormIterations >= 1 && params.renormEvery >= 1 &&
+                              params.normalEvery >= 1,
              "iteration counts: normal >= 0, regularization >= 0, refit >= 1, renorm >= 1, "
-             "renorm-every >= 1");
+             "renorm-every >= 1, normal-every >= 1");
     CF_CHECK(ConfigError, params.halfWidthVoxels >= 0, "band half-width must be >= 0 (0: derive)");
     std::unique_ptr<Evolver> e;
     if (method == "mcf") {

@@ -61,6 +61,13 @@ struct EvolverParams {
     int regularizationIterations = 4;
     /// Refit sub-steps of phi towards the processed normals per iteration ("iso", "aniso").
     int refitIterations = 1;
+    /// "iso", "aniso": process the normals (diffusion, conductance, the target div N) at
+    /// every K-th iteration, counted from iteration 0, and after every band rebuild; the
+    /// iterations in between only refit phi to the last target, on the inner band selected
+    /// then. That is the schedule of ITK's fourth-order filters (ProcessNormals once per
+    /// MaxRefitIteration iterations, or when the interface leaves the normals' band). 1: every
+    /// iteration (default). A run resumed at a multiple of K repeats the uninterrupted run.
+    int normalEvery = 1;
     /// Narrow-band half-width in voxels; 0: derived from the widest stencil in use
     /// (requiredHalfWidthVoxels()). A value below the requirement is a ConfigError.
     int halfWidthVoxels = 0;

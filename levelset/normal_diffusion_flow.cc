@@ -766,11 +766,21 @@ protected:
         const double dx = phi.voxelSize()[0];
 
         // 1. Normals from phi on the inner band.
-        if (!mBand.matches(phi)) mBand.build(phi, threaded);
+        const bool rebuilt = !mBand.matches(phi);
+        if (rebuilt) mBand.build(phi, threaded);
         mBand.load(threaded);
-        mInner.select(mBand, kInnerBand * float(dx), threaded);
+        // With normalEvery K > 1 the normals are processed at every K-th iteration (and after
+        // a band rebuild, or when this evolver's iterations were not consecutive); in between
+        // phi is refit to the last target on the inner band selected then (ITK's schedule).
+        const bool process = rebuilt || mTargetIteration < 0 || mIteration != mLastIteration + 1 ||
+                             mIteration % std::max(1, mParams.normalEvery) == 0;
+        mLastIteration = mIteration;
+        if (process) {
+            mInner.select(mBand, kInnerBand * float(dx), threaded);
+            mTargetIteration = mIteration;
+        }
         const InnerRows* rows = nullptr;
-        if (mVectorized) {
+        if (mVectorized && process) {
             mRows.build(mBand, mInner, threaded);
             rows = &mRows;
         }
@@ -778,14 +788,14 @@ protected:
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy), and take
         //    div N (the refit's target) and div N0 (its first current value).
-        mG.clear();
+        if (process) mG.clear();
 #if CURVFLOW_X86
         if (rows) {
             processNormalsRows(*rows, mN0, mAnisotropic, mParams, dx, threaded, mRowScratch, mG,
                                mDivTarget, mDivNow);
         }
 #endif
-        if (!rows) {
+        if (!rows && process) {
             mNormals = mN0;
             if (mAnisotropic) {
                 mRegularised = mN0;
@@ -804,7 +814,7 @@ protected:
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mN0, mNormGrad);
-            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mDivNow);
+            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mDivNow);  // rows: done
             if (mAnisotropic) {
                 compactCurvature(mBand, mInner, dx, kRippleBand * dx, threaded, mKappaC);
             }
@@ -858,6 +868,8 @@ private:
     bool mAnisotropic;
     bool mNearEdge = false;
     bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
+    int mTargetIteration = -1;  ///< iteration whose normals mDivTarget and mG hold; -1: none
+    int mLastIteration = -2;    ///< the iteration of the last advance()
     FlatBand mBand;
     InnerBand mInner;
     InnerRows mRows;

@@ -79,12 +79,14 @@ struct Curve {
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
             double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
             int renormEvery = levelset::EvolverParams{}.renormEvery,
-            levelset::RenormScheme scheme = levelset::RenormScheme::Hjweno5) {
+            levelset::RenormScheme scheme = levelset::RenormScheme::Hjweno5,
+            int normalEvery = levelset::EvolverParams{}.normalEvery) {
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
     p.renormEvery = renormEvery;
     p.renormScheme = scheme;
+    p.normalEvery = normalEvery;
     p.threaded = threaded;
     auto e = levelset::makeEvolver(method, levelset::makeScene(sceneSpec), p);
     levelset::StopRules rules;
@@ -507,11 +509,13 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                               {"renormalisations", r.renormalisations}};
     };
 
-    // 5. Speed against accuracy of the renormalisation (iso and aniso, noisy sphere and csg,
-    //    error and energy after n and 2n iterations): its cadence, renormEvery 1, 2, 4, 8; and
-    //    its upwind scheme at the default cadence, HJWENO5 against second-order ENO (cheaper,
-    //    more dissipative).
+    // 5. Speed against accuracy (iso and aniso, noisy sphere and csg, error and energy after
+    //    n and 2n iterations) of the renormalisation's cadence, renormEvery 1, 2, 4, 8; of the
+    //    normals' cadence, normalEvery 2, 4, 8 (1 is the renormEvery = 4 row); and of the
+    //    renormalisation's upwind scheme at the default cadence, HJWENO5 against second-order
+    //    ENO (cheaper, more dissipative).
     nlohmann::json cadence = nlohmann::json::array(), schemes = nlohmann::json::array();
+    nlohmann::json normalCadence = nlohmann::json::array();
     for (const char* name : {"sphere", "csg"}) {
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
@@ -522,6 +526,15 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                     r.method = std::string(method) + "/renorm-every=" + std::to_string(k);
                     show(r);
                     cadence.push_back(studyEntry(spec.str(), method, "renorm_every", k, n, r));
+                }
+                // How often the normals are processed (normalEvery; 1 = every iteration).
+                for (int k : {2, 4, 8}) {
+                    Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr,
+                                    levelset::EvolverParams{}.renormEvery,
+                                    levelset::RenormScheme::Hjweno5, k);
+                    r.method = std::string(method) + "/normal-every=" + std::to_string(k);
+                    show(r);
+                    normalCadence.push_back(studyEntry(spec.str(), method, "normal_every", k, n, r));
                 }
                 for (levelset::RenormScheme scheme :
                      {levelset::RenormScheme::Hjweno5, levelset::RenormScheme::Second}) {
@@ -594,6 +607,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     res["iso_ms_per_iteration_radius40"] = oursIso.msPerIteration;
     res["renorm_cadence"] = cadence;
     res["renorm_scheme"] = schemes;
+    res["normal_every"] = normalCadence;
     res["itk_available"] = haveItk;
     if (!haveItk) {
         res["itk_reason"] = o.noItk ? "--no-itk" : "curvflow-itk-smooth not found (ITK 5.2 absent at build time?)";

@@ -44,6 +44,7 @@ struct SmoothOptions {
     int refitIterations = levelset::EvolverParams{}.refitIterations;
     int renormIterations = levelset::EvolverParams{}.renormIterations;
     int renormEvery = levelset::EvolverParams{}.renormEvery;
+    int normalEvery = levelset::EvolverParams{}.normalEvery;
     std::string renormScheme = "hjweno5";
     int bandWidth = 0;
     double rmsTolerance = 0.0;
@@ -116,6 +117,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.refitIterations = o.refitIterations;
     params.renormIterations = o.renormIterations;
     params.renormEvery = o.renormEvery;
+    params.normalEvery = o.normalEvery;
     params.renormScheme = renormScheme;
     params.halfWidthVoxels = o.bandWidth;
     params.threaded = global.effectiveThreads() > 1;
@@ -217,6 +219,9 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--renorm-every", o->renormEvery,
                     "iso/aniso: renormalise after every K-th iteration (and when the interface "
                     "nears the band's edge)");
+    app->add_option("--normal-every", o->normalEvery,
+                    "iso/aniso: process the normals every K-th iteration and only refit phi to "
+                    "them in between (ITK's schedule; 1: every iteration)");
     app->add_option("--renorm-scheme", o->renormScheme,
                     "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
                     "dissipative) or first");

@@ -75,14 +75,22 @@ TEST(SmoothCommand, FourthOrderPastItsBoundDivergesAsAResult) {
     fs::remove_all(out);
 }
 
-TEST(SmoothCommand, RenormSchemeIsRecordedAndAnUnknownOneIsOneLine) {
+TEST(SmoothCommand, RenormSchemeAndNormalCadenceAreRecordedAndBadOnesAreOneLine) {
     const fs::path out = freshDir("curvflow-smooth-scheme");
     auto r = runCurvflow("--quiet smooth --scene sphere,voxels=20,noise=0.3 --method iso "
-                         "--renorm-scheme second --iterations 4 --out " + out.string());
+                         "--renorm-scheme second --normal-every 2 --iterations 4 --out " +
+                         out.string());
     ASSERT_EQ(r.exitCode, 0) << r.err;
     const auto m = nlohmann::json::parse(readFile(out / "manifest.json"));
     EXPECT_EQ(m["parameters"]["renorm-scheme"], "second");
+    EXPECT_EQ(m["parameters"]["normal-every"], "2");
     fs::remove_all(out);
+    r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method aniso --normal-every 0 "
+                    "--iterations 2 --out " + out.string());
+    EXPECT_EQ(r.exitCode, 1);
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find("normal-every"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
     r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --renorm-scheme weno3 "
                     "--iterations 2 --out " + out.string());
     EXPECT_EQ(r.exitCode, 1);

@@ -538,13 +538,47 @@ TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
     }
 }
 
+TEST(Evolver, NormalsProcessedEveryFourthIterationCostLittleAccuracy) {
+    // normalEvery = 4: iteration 1 processes the normals as normalEvery = 1 does (same bits),
+    // iteration 2 only refits to that target (different bits); after 40 iterations the RMS
+    // distance to the true sphere is within 5 % (iso) and 10 % (aniso) of processing every
+    // iteration, and both are far below the noise.
+    const SceneSpec truth = parseSceneSpec("sphere,voxels=32");
+    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
+        EvolverParams every, fourth;
+        fourth.normalEvery = 4;
+        auto a = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), every);
+        auto b = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), fourth);
+        const double noisy = shapeError(a->grid(), truth).rmsVoxels;
+        a->step(a->dt());
+        b->step(b->dt());
+        EXPECT_EQ(differingVoxels(a->grid(), b->grid()), 0u) << m;
+        a->step(a->dt());
+        b->step(b->dt());
+        EXPECT_GT(differingVoxels(a->grid(), b->grid()), 0u) << m;
+        for (int i = 2; i < 40; ++i) {
+            a->step(a->dt());
+            b->step(b->dt());
+        }
+        const double ea = shapeError(a->grid(), truth).rmsVoxels;
+        const double eb = shapeError(b->grid(), truth).rmsVoxels;
+        std::printf("[%s noisy sphere, 40 iterations] RMS error %.4f -> %.4f voxels (normals "
+                    "every iteration), %.4f (every 4th)\n", m.c_str(), noisy, ea, eb);
+        EXPECT_LT(ea, 0.25 * noisy) << m;
+        EXPECT_LT(eb, (m == "iso" ? 1.05 : 1.10) * ea) << m;
+    }
+}
+
 TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
     // The state of "iso"/"aniso" is phi alone, also between renormalisations: a new evolver
     // on a copy of the grid after iteration 4 (between the renormalisations after 3 and 6)
     // continues bit for bit.
-    for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
+    // With normalEvery = 2 the resume at iteration 4 falls on a processing iteration, as
+    // EvolverParams::normalEvery promises.
+    for (const std::string& m : {std::string("iso"), std::string("aniso")}) for (int k : {1, 2}) {
         EvolverParams p;
         p.renormEvery = 3;
+        p.normalEvery = k;
         auto full = makeEvolver(m, makeScene("torus,voxels=32,noise=0.4,seed=8"), p);
         for (int i = 0; i < 4; ++i) full->step(full->dt());
         auto resumed = makeEvolver(m, full->grid().deepCopy(), p);
