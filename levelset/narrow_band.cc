@@ -153,7 +153,7 @@ void fillPadded(const Leaf& leaf, openvdb::tree::ValueAccessor<const openvdb::Fl
 /// values written to `out` in leaf order, voxel order within a leaf.
 template <openvdb::math::BiasedGradientScheme Scheme>
 void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
-                 const openvdb::FloatTree& tree, const std::vector<std::size_t>& first,
+                 const openvdb::FloatTree& tree, const BigVector<std::size_t>& first,
                  float dx, bool threaded, float* out) {
     using Gradient = openvdb::math::ISGradientNormSqrd<Scheme>;
     const float dt = dx * 0.3f;  // the tracker's dt for TVD_RK1

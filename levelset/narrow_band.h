@@ -9,7 +9,8 @@
 
 #include <cstddef>
 #include <string>
-#include <vector>
+
+#include "curvature/util/big_buffer.h"
 
 namespace curvflow::levelset {
 
@@ -54,8 +55,8 @@ void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
 /// @brief Scratch of renormalizeInPlace() that a caller renormalising every few steps keeps,
 /// so that the band-sized array of new values is not faulted in again each time.
 struct RenormScratch {
-    std::vector<float> values;       ///< new values of the active voxels, in leaf order
-    std::vector<std::size_t> first;  ///< index of each leaf's first active voxel; then the count
+    BigVector<float> values;       ///< new values of the active voxels, in leaf order
+    BigVector<std::size_t> first;  ///< index of each leaf's first active voxel; then the count
 };
 
 /// @brief Renormalise phi to a signed distance on the band it has, keeping its topology: the

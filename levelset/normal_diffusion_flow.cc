@@ -34,8 +34,8 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <vector>
 
+#include "curvature/util/big_buffer.h"
 #include "curvature/util/cpu.h"
 #include "levelset/band_update.h"
 #include "levelset/flows.h"
@@ -86,13 +86,13 @@ void forEachBlock(std::size_t n, bool threaded, const BodyT& body) {
 
 /// Every active voxel of phi, flattened in leaf order.
 struct FlatBand {
-    std::vector<Neighbours> nb;       ///< face neighbours, own index where inactive
-    std::vector<float*> value;        ///< where the voxel's value lives in its leaf buffer
-    std::vector<std::int32_t> edge;   ///< voxels with at least one inactive neighbour
-    std::vector<float> phi;           ///< the values, loaded at each step
-    std::vector<std::int32_t> leafFirst;  ///< index of each leaf's first active voxel
-    std::vector<std::uint32_t> slot;  ///< leaf number * 512 + offset in the leaf, per voxel
-    std::vector<std::array<std::int32_t, 6>> leafFace;  ///< face-neighbour leaves, -1: none
+    BigVector<Neighbours> nb;       ///< face neighbours, own index where inactive
+    BigVector<float*> value;        ///< where the voxel's value lives in its leaf buffer
+    BigVector<std::int32_t> edge;   ///< voxels with at least one inactive neighbour
+    BigVector<float> phi;           ///< the values, loaded at each step
+    BigVector<std::int32_t> leafFirst;  ///< index of each leaf's first active voxel
+    BigVector<std::uint32_t> slot;  ///< leaf number * 512 + offset in the leaf, per voxel
+    BigVector<std::array<std::int32_t, 6>> leafFace;  ///< face-neighbour leaves, -1: none
     std::size_t leafCount = 0;
     openvdb::Index64 activeVoxels = 0;
 
@@ -117,7 +117,7 @@ struct FlatBand {
             std::uint64_t words[Leaf::NodeMaskType::WORD_COUNT];  // bit i = voxel offset i
             std::int32_t face[6];  // leaf numbers of the face neighbours, -1 where none
         };
-        std::vector<LeafInfo> info(nLeafs);
+        BigVector<LeafInfo> info(nLeafs);
         std::int32_t count = 0;
         for (std::size_t n = 0; n < nLeafs; ++n) {
             const auto& mask = leafs.leaf(n).getValueMask();
@@ -133,7 +133,7 @@ struct FlatBand {
         }
         {
             // Leaf numbers by origin: a sorted list (thousands of leaves, six lookups each).
-            std::vector<std::pair<Coord, std::int32_t>> byOrigin(nLeafs);
+            BigVector<std::pair<Coord, std::int32_t>> byOrigin(nLeafs);
             for (std::size_t n = 0; n < nLeafs; ++n) {
                 byOrigin[n] = {leafs.leaf(n).origin(), std::int32_t(n)};
             }
@@ -233,9 +233,9 @@ struct FlatBand {
 /// neighbour indices into itself (own index where the neighbour is not in the inner band),
 /// one array per face (-x, +x, -y, +y, -z, +z) so that eight voxels' neighbours load at once.
 struct InnerBand {
-    std::vector<std::int32_t> full;
-    std::array<std::vector<std::int32_t>, 6> nb;
-    std::vector<std::int32_t> innerOf;  // scratch: FlatBand index -> inner index or -1
+    BigVector<std::int32_t> full;
+    std::array<BigVector<std::int32_t>, 6> nb;
+    BigVector<std::int32_t> innerOf;  // scratch: FlatBand index -> inner index or -1
 
     std::size_t size() const { return full.size(); }
 
@@ -275,14 +275,14 @@ struct InnerBand {
 /// band's order: a row's inner voxels are consecutive there, in lane order. Row 0 is an empty
 /// row (no lanes, zero values): the neighbour of every row whose neighbour holds no inner voxel.
 struct InnerRows {
-    std::vector<std::uint8_t> lanes;  ///< bit z: lane z is an inner voxel
-    std::vector<std::int32_t> first;  ///< inner index of the row's first inner voxel
+    BigVector<std::uint8_t> lanes;  ///< bit z: lane z is an inner voxel
+    BigVector<std::int32_t> first;  ///< inner index of the row's first inner voxel
     /// rows holding the -x, +x, -y, +y neighbours (same lanes) and the -z, +z rows (the
     /// rows continuing this one into the leaves below and above in z)
-    std::array<std::vector<std::int32_t>, 6> nb;
+    std::array<BigVector<std::int32_t>, 6> nb;
     /// scratch: leaf * 64 + x * 8 + y -> row, 0: none (all 0 between builds: only the keys
     /// of the rows are set, and reset at the end, so no band-sized clear per step)
-    std::vector<std::int32_t> rowOfKey;
+    BigVector<std::int32_t> rowOfKey;
 
     std::size_t rows() const { return lanes.size(); }
 
@@ -354,19 +354,19 @@ struct InnerRows {
 /// A unit normal per inner-band voxel, one array per component (the sweeps below gather
 /// six neighbours per voxel; three float arrays keep each gather to one cache line).
 struct NormalField {
-    std::vector<float> x, y, z;
+    BigVector<float> x, y, z;
     void resize(std::size_t n) {
         x.resize(n);
         y.resize(n);
         z.resize(n);
     }
     std::size_t size() const { return x.size(); }
-    const std::vector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
+    const BigVector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
 };
 
 /// N0 = grad phi / |grad phi|, and |grad phi| (world units), on the inner band.
 void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
-                    NormalField& normals, std::vector<float>& normGrad) {
+                    NormalField& normals, BigVector<float>& normGrad) {
     normals.resize(inner.size());
     normGrad.resize(inner.size());
     const double invDx = 1.0 / dx;
@@ -569,7 +569,7 @@ __attribute__((target("avx2"))) void conductanceAndDivergenceRows(
 
 /// `iterations` sub-steps of diffuseStep over the inner band (the scalar kernel). g empty:
 /// conductance 1. `next` is scratch.
-void diffuseNormals(const InnerBand& inner, const std::vector<float>& g, int iterations,
+void diffuseNormals(const InnerBand& inner, const BigVector<float>& g, int iterations,
                     bool threaded, NormalField& normals, NormalField& next) {
     next.resize(normals.size());
     const float* gv = g.empty() ? nullptr : g.data();
@@ -584,7 +584,7 @@ void diffuseNormals(const InnerBand& inner, const std::vector<float>& g, int ite
 /// Fields of the row pipeline, in row layout (8 floats per row).
 struct RowScratch {
     NormalField n, regularised, next;
-    std::vector<float> g, div;
+    BigVector<float> g, div;
 };
 
 #if CURVFLOW_X86
@@ -607,8 +607,8 @@ void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool thr
 /// computation (conductance, divergence, diffuseStep) on the same values: the same bits (tested).
 void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool anisotropic,
                         const EvolverParams& params, double dx, bool threaded, RowScratch& rs,
-                        std::vector<float>& g, std::vector<float>& divTarget,
-                        std::vector<float>& divNow) {
+                        BigVector<float>& g, BigVector<float>& divTarget,
+                        BigVector<float>& divNow) {
     const std::size_t n8 = 8 * rows.rows(), count = n0.size();
     rs.n.resize(n8);
     rows.scatter(n0.x.data(), rs.n.x.data(), threaded);
@@ -616,7 +616,7 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
     rows.scatter(n0.z.data(), rs.n.z.data(), threaded);
     rs.div.resize(n8);
     const float invDx = float(1.0 / dx);
-    auto divergenceOf = [&](const NormalField& n, std::vector<float>& out) {
+    auto divergenceOf = [&](const NormalField& n, BigVector<float>& out) {
         forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
             conductanceAndDivergenceRows(rows, nullptr, 0.f, nullptr, &n, invDx, rs.div.data(), b, e);
         });
@@ -647,7 +647,7 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
 /// Perona-Malik conductance on the normals' variation per voxel, v^2 = sum_a |dN/da|^2
 /// (index units, so v is about the angle the normal turns per voxel): g = exp(-v^2/(2 mu^2)).
 void conductance(const InnerBand& inner, const NormalField& normals, double mu, bool threaded,
-                 std::vector<float>& g) {
+                 BigVector<float>& g) {
     g.resize(inner.size());
     const float inv2mu2 = float(1.0 / (2.0 * mu * mu));
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
@@ -666,7 +666,7 @@ void conductance(const InnerBand& inner, const NormalField& normals, double mu, 
 
 /// div N (1/world units) by central differences.
 void divergence(const InnerBand& inner, const NormalField& normals, double dx, bool threaded,
-                std::vector<float>& div) {
+                BigVector<float>& div) {
     div.resize(inner.size());
     const float invDx = float(1.0 / dx);
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
@@ -694,7 +694,7 @@ void divergence(const InnerBand& inner, const NormalField& normals, double dx, b
 /// surfaces and large on the ripple; "aniso" adds it, times its conductance g so that kept
 /// creases keep a zero force. Ripple at iteration 40: 0.005 voxel.
 void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, double limit,
-                      bool threaded, std::vector<float>& kappa) {
+                      bool threaded, BigVector<float>& kappa) {
     kappa.resize(inner.size());
     const double invDx = 1.0 / dx;
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
@@ -875,8 +875,8 @@ private:
     InnerRows mRows;
     RowScratch mRowScratch;
     NormalField mN0, mNormals, mRegularised, mScratch;
-    std::vector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
-    std::vector<float> mKappaC;
+    BigVector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
+    BigVector<float> mKappaC;
 };
 }  // namespace
 
