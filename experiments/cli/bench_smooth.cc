@@ -33,6 +33,7 @@
 #include "experiments/common/options.h"
 #include "experiments/common/voxel_nrrd.h"
 #include "levelset/evolver.h"
+#include "levelset/narrow_band.h"
 #include "levelset/scenes.h"
 
 namespace curvflow::experiments {
@@ -42,6 +43,7 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
 /// Voxels of padding around the active box in the NRRD handed to ITK: its sparse field keeps
 /// 7 layers each side of the front (NumberOfLayers = ceil(CurvatureBandWidth 3.5 + 3)).
 
@@ -565,6 +567,42 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         }
     }
 
+    // 6. One in-place renormalisation on the noisy sphere's band (half-width 4, as iso uses):
+    //    ours (OpenVDB's upwind gradient on padded leaf copies) against
+    //    LevelSetTracker::normalize itself, which gives the same bits (tested); best of 5,
+    //    the two alternating.
+    nlohmann::json inPlace = nlohmann::json::array();
+    std::ostringstream renormSummary;
+    {
+        std::ostringstream spec;
+        spec << "sphere,voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
+        const openvdb::FloatGrid::Ptr phi = levelset::makeScene(spec.str());
+        levelset::resizeBand(*phi, 4, threaded);
+        levelset::RenormScratch scratch;
+        for (levelset::RenormScheme scheme : {levelset::RenormScheme::Hjweno5,
+                                              levelset::RenormScheme::Second,
+                                              levelset::RenormScheme::First}) {
+            double best[2] = {kInf, kInf};
+            for (int round = 0; round < 5; ++round) {
+                for (int which = 0; which < 2; ++which) {
+                    const openvdb::FloatGrid::Ptr g = phi->deepCopy();
+                    WallTimer t;
+                    if (which == 0) levelset::renormalizeInPlaceByTracker(*g, 1, threaded, scheme);
+                    else levelset::renormalizeInPlace(*g, 1, threaded, scheme, &scratch);
+                    best[which] = std::min(best[which], 1e3 * t.seconds());
+                }
+            }
+            renormSummary << std::setprecision(3) << "in-place renormalisation ("
+                          << levelset::renormSchemeName(scheme) << ", " << spec.str() << ", "
+                          << phi->activeVoxelCount() << " voxels): LevelSetTracker::normalize "
+                          << best[0] << " ms, ours " << best[1] << " ms, " << std::setprecision(2)
+                          << best[0] / best[1] << "x\n";
+            inPlace.push_back({{"scene", spec.str()}, {"scheme", levelset::renormSchemeName(scheme)},
+                               {"band_voxels", phi->activeVoxelCount()},
+                               {"tracker_ms", best[0]}, {"ours_ms", best[1]}});
+        }
+    }
+
     const double ratio2 = ours2.msPerIteration / vdb.msPerIteration;
     const double ratio3 = ours3.msPerIteration / vdb.msPerIteration;
     const double scaling = rHi.msPerIteration / rLo.msPerIteration;
@@ -573,7 +611,8 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                   << sphere << ": " << ratio3 << "x its time per iteration (3 renormalisations, "
                   << "as OpenVDB), " << ratio2 << "x (" << kRenorm << ", our default); goal <= 1.5x\n"
                   << "iso, doubling the resolution: " << scaling
-                  << "x the time per iteration (goal <= 4.5x; surface ~4x, volume 8x)\n";
+                  << "x the time per iteration (goal <= 4.5x; surface ~4x, volume 8x)\n"
+                  << renormSummary.str();
         if (!haveItk) {
             std::cout << "ITK: not raced (" << (o.noItk ? "--no-itk" : "curvflow-itk-smooth not "
                       "found next to curvflow; build with ITK 5.2 or give --itk PATH")
@@ -608,6 +647,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     res["renorm_cadence"] = cadence;
     res["renorm_scheme"] = schemes;
     res["normal_every"] = normalCadence;
+    res["renorm_in_place"] = inPlace;
     res["itk_available"] = haveItk;
     if (!haveItk) {
         res["itk_reason"] = o.noItk ? "--no-itk" : "curvflow-itk-smooth not found (ITK 5.2 absent at build time?)";

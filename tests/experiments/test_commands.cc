@@ -99,6 +99,33 @@ TEST(SmoothCommand, RenormSchemeAndNormalCadenceAreRecordedAndBadOnesAreOneLine)
     EXPECT_FALSE(fs::exists(out));
 }
 
+// `curvflow bench smooth --no-itk` on small scenes (its ITK race is tested in tests/itk): every
+// speed-against-accuracy study is in the manifest, one entry per run, and the in-place
+// renormalisation race has a time for both sides of every scheme. (Times are not asserted:
+// speed is measured by the benchmark itself, docs/benchmarks.md.)
+TEST(BenchSmoothCommand, WithoutItkRecordsEveryStudy) {
+    const fs::path out = freshDir("curvflow-bench-smooth");
+    const auto r = runCurvflow("--threads 1 --quiet bench smooth --no-itk --iterations 3 "
+                               "--voxels 24 --sphere-voxels 24 --out " + out.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const auto m = nlohmann::json::parse(readFile(out / "manifest.json"))["results"];
+    EXPECT_FALSE(m["itk_available"].get<bool>());
+    // 2 scenes x 2 methods x 2 run lengths, times 4 renorm cadences and 3 normal cadences
+    EXPECT_EQ(m["renorm_cadence"].size(), 32u);
+    EXPECT_EQ(m["normal_every"].size(), 24u);
+    for (const auto& e : m["normal_every"]) {
+        EXPECT_GT(e["rms_error_voxels"].get<double>(), 0.0);
+        EXPECT_LT(e["rms_error_voxels"].get<double>(), 0.5);  // below the noise amplitude
+    }
+    ASSERT_EQ(m["renorm_in_place"].size(), 3u);
+    for (const auto& e : m["renorm_in_place"]) {
+        EXPECT_GT(e["tracker_ms"].get<double>(), 0.0);
+        EXPECT_GT(e["ours_ms"].get<double>(), 0.0);
+        EXPECT_GT(e["band_voxels"].get<double>(), 1000.0);
+    }
+    fs::remove_all(out);
+}
+
 TEST(SmoothCommand, ExactlyOneSourceIsRequired) {
     const auto r = runCurvflow("--quiet smooth --iterations 2 --out /tmp/never-written");
     EXPECT_EQ(r.exitCode, 1);
