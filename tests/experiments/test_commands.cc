@@ -11,6 +11,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <utility>
 #include <nlohmann/json.hpp>
 
 #include "curvature/util/atomic_file.h"
@@ -85,18 +87,17 @@ TEST(SmoothCommand, RenormSchemeAndNormalCadenceAreRecordedAndBadOnesAreOneLine)
     EXPECT_EQ(m["parameters"]["renorm-scheme"], "second");
     EXPECT_EQ(m["parameters"]["normal-every"], "2");
     fs::remove_all(out);
-    r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method aniso --normal-every 0 "
-                    "--iterations 2 --out " + out.string());
-    EXPECT_EQ(r.exitCode, 1);
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-    EXPECT_NE(r.err.find("normal-every"), std::string::npos) << r.err;
-    EXPECT_FALSE(fs::exists(out));
-    r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --renorm-scheme weno3 "
-                    "--iterations 2 --out " + out.string());
-    EXPECT_EQ(r.exitCode, 1);
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-    EXPECT_NE(r.err.find("weno3"), std::string::npos) << r.err;
-    EXPECT_FALSE(fs::exists(out));
+    // {bad option, what its one error line names}
+    using Bad = std::pair<std::string, std::string>;
+    for (const auto& [bad, named] : {Bad{"--method aniso --normal-every 0", "normal-every"},
+                                     Bad{"--renorm-scheme weno3", "weno3"}}) {
+        r = runCurvflow("--quiet smooth --scene sphere,voxels=20 " + bad +
+                        " --iterations 2 --out " + out.string());
+        EXPECT_EQ(r.exitCode, 1) << bad;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_NE(r.err.find(named), std::string::npos) << r.err;
+        EXPECT_FALSE(fs::exists(out)) << bad;
+    }
 }
 
 // `curvflow bench smooth --no-itk` on small scenes (its ITK race is tested in tests/itk): every
