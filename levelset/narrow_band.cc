@@ -223,7 +223,8 @@ void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded,
                 float* data = leaf.buffer().data();
                 const float* v = sc.values.data() + sc.first[n];
                 for (auto it = leaf.getValueMask().beginOn(); it; ++it, ++v) {
-                    data[it.pos()] = last ? std::min(bg, std::max(-bg, *v)) : *v;
+                    // (a NaN stays a NaN: the run reports it as diverged)
+                    data[it.pos()] = !last ? *v : *v > bg ? bg : *v < -bg ? -bg : *v;
                 }
             }
         };

@@ -507,6 +507,10 @@ TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
     EXPECT_NEAR(meanRadius(*phi), meanRadius(*stretched), 0.1 * dx);
     const float bg = phi->background();
     for (auto it = phi->cbeginValueOn(); it; ++it) ASSERT_LE(std::abs(*it), bg);
+    // The clamp keeps a NaN a NaN (so a run reports it as diverged, not a distance).
+    phi->tree().setValueOn(phi->cbeginValueOn().getCoord(), std::numeric_limits<float>::quiet_NaN());
+    renormalizeInPlace(*phi, 1, false);
+    EXPECT_FALSE(allFinite(*phi));
 }
 
 TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
