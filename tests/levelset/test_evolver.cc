@@ -508,7 +508,8 @@ TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
     const float bg = phi->background();
     for (auto it = phi->cbeginValueOn(); it; ++it) ASSERT_LE(std::abs(*it), bg);
     // The clamp keeps a NaN a NaN (so a run reports it as diverged, not a distance).
-    phi->tree().setValueOn(phi->cbeginValueOn().getCoord(), std::numeric_limits<float>::quiet_NaN());
+    const openvdb::Coord first = phi->cbeginValueOn().getCoord();
+    phi->tree().setValueOn(first, std::numeric_limits<float>::quiet_NaN());
     renormalizeInPlace(*phi, 1, false);
     EXPECT_FALSE(allFinite(*phi));
 }
