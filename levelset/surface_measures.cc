@@ -8,72 +8,69 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <vector>
 
 namespace curvflow::levelset {
 
 namespace {
-/// phi around one leaf: the buffers of the leaf and its 26 neighbours, or the constant value
-/// of a neighbour block that is a tile, so that a 3x3x3 neighbourhood of any of its voxels is
-/// 27 direct reads instead of 27 tree lookups.
-class LeafNeighbourhood {
+/// phi on one leaf and a layer of voxels around it, in a 10^3 block: the leaf's buffer and
+/// what the 19-point stencil of its voxels reads from its 6 face and 12 edge neighbours (a
+/// neighbour that is a tile gives its value, as the tree would). The 8 corner regions are
+/// never read. One fill per leaf, then every voxel's stencil is 19 branch-free reads.
+class PaddedLeaf {
 public:
     using Leaf = openvdb::FloatTree::LeafNodeType;
     static constexpr int kDim = int(Leaf::DIM);
+    static constexpr int kSide = kDim + 2;
 
     template <class AccT>
-    void moveTo(AccT& acc, const openvdb::Coord& origin) {
-        int k = 0;
-        for (int x = -1; x <= 1; ++x) {
-            for (int y = -1; y <= 1; ++y) {
-                for (int z = -1; z <= 1; ++z, ++k) {
-                    const openvdb::Coord o = origin.offsetBy(x * kDim, y * kDim, z * kDim);
-                    const Leaf* leaf = acc.probeConstLeaf(o);
-                    mData[k] = leaf ? leaf->buffer().data() : nullptr;
-                    mConstant[k] = leaf ? 0.f : acc.getValue(o);
+    void fill(AccT& acc, const Leaf& leaf) {
+        const float* src = leaf.buffer().data();
+        for (int x = 0; x < kDim; ++x) {
+            for (int y = 0; y < kDim; ++y) {
+                std::memcpy(mData + index(x, y, 0), src + ((x << 6) | (y << 3)), sizeof(float) * kDim);
+            }
+        }
+        const openvdb::Coord origin = leaf.origin();
+        for (int ox = -1; ox <= 1; ++ox) {
+            for (int oy = -1; oy <= 1; ++oy) {
+                for (int oz = -1; oz <= 1; ++oz) {
+                    const int off = (ox != 0) + (oy != 0) + (oz != 0);
+                    if (off == 0 || off == 3) continue;  // the leaf itself; corners
+                    const int o[3] = {ox, oy, oz};
+                    const Leaf* other = acc.probeConstLeaf(origin.offsetBy(kDim * ox, kDim * oy, kDim * oz));
+                    const float tile = other ? 0.0f : acc.getValue(origin.offsetBy(kDim * ox, kDim * oy, kDim * oz));
+                    const float* data = other ? other->buffer().data() : nullptr;
+                    // per axis: padded coordinates [lo, hi) and the neighbour's local one
+                    int lo[3], hi[3];
+                    for (int a = 0; a < 3; ++a) {
+                        lo[a] = o[a] < 0 ? -1 : o[a] > 0 ? kDim : 0;
+                        hi[a] = o[a] == 0 ? kDim : lo[a] + 1;
+                    }
+                    for (int x = lo[0]; x < hi[0]; ++x) {
+                        for (int y = lo[1]; y < hi[1]; ++y) {
+                            for (int z = lo[2]; z < hi[2]; ++z) {
+                                mData[index(x, y, z)] =
+                                    data ? data[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : tile;
+                            }
+                        }
+                    }
                 }
             }
         }
     }
-    /// Value at leaf-local coordinates x, y, z in [-1, kDim].
-    __attribute__((always_inline)) float operator()(int x, int y, int z) const {
-        const int k = 9 * ((x >> 3) + 1) + 3 * ((y >> 3) + 1) + ((z >> 3) + 1);
-        const float* d = mData[k];
-        return d ? d[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : mConstant[k];
-    }
+    /// Where the value at leaf-local x, y, z lives; x, y and z step by kStrideX, kStrideY, 1.
+    const float* at(int x, int y, int z) const { return mData + index(x, y, z); }
+    static constexpr int kStrideX = kSide * kSide, kStrideY = kSide;
 
 private:
     static_assert(Leaf::LOG2DIM == 3, "the index arithmetic assumes 8^3 leaves");
-    const float* mData[27];
-    float mConstant[27];
-};
-
-/// Gradient and Hessian of phi by central differences (index units) at leaf-local x, y, z,
-/// read through `v(x, y, z)`.
-template <class ReadT>
-inline void centralDerivatives(const ReadT& v, int x, int y, int z, double g[3], double h[6]) {
-    const double c = v(x, y, z);
-    const double xm = v(x - 1, y, z), xp = v(x + 1, y, z);
-    const double ym = v(x, y - 1, z), yp = v(x, y + 1, z);
-    const double zm = v(x, y, z - 1), zp = v(x, y, z + 1);
-    g[0] = 0.5 * (xp - xm);
-    g[1] = 0.5 * (yp - ym);
-    g[2] = 0.5 * (zp - zm);
-    h[0] = xp - 2.0 * c + xm;  // xx
-    h[1] = yp - 2.0 * c + ym;  // yy
-    h[2] = zp - 2.0 * c + zm;  // zz
-    h[3] = 0.25 * (double(v(x + 1, y + 1, z)) - v(x + 1, y - 1, z) - v(x - 1, y + 1, z) +
-                   v(x - 1, y - 1, z));  // xy
-    h[4] = 0.25 * (double(v(x + 1, y, z + 1)) - v(x + 1, y, z - 1) - v(x - 1, y, z + 1) +
-                   v(x - 1, y, z - 1));  // xz
-    h[5] = 0.25 * (double(v(x, y + 1, z + 1)) - v(x, y + 1, z - 1) - v(x, y - 1, z + 1) +
-                   v(x, y - 1, z - 1));  // yz
-}
-
-/// Reads of a voxel whose 3x3x3 neighbourhood lies inside its own leaf.
-struct InLeaf {
-    const float* d;
-    float operator()(int x, int y, int z) const { return d[(x << 6) | (y << 3) | z]; }
+    static constexpr int index(int x, int y, int z) {
+        return (x + 1) * kSide * kSide + (y + 1) * kSide + (z + 1);
+    }
+    // +1: the 4-wide loads of the last half row read one float past the (+1, +1, 8) corner
+    float mData[kSide * kSide * kSide + 1] = {};
 };
 
 #pragma GCC diagnostic ignored "-Wpsabi"  // V4 never crosses a non-inlined call
@@ -85,10 +82,58 @@ typedef double V4 __attribute__((vector_size(32)));
 /// in the scalar order: kappa = (|g|^2 tr H - g.H.g) / |g|^3, K = g.adj(H).g / |g|^4
 /// (DESIGN.md). This file is compiled with -ffp-contract=off.
 struct Terms4 {
-    V4 g2, len, kappa, t;
+    V4 g2, len, kappa, t, w;
 };
-__attribute__((always_inline)) inline void curvatureTerms(const V4 (&d)[3], const V4 (&h)[6],
-                                                          double invDx, Terms4& out) {
+
+/// cos(v) for |v| <= pi/2 by its Taylor series to v^22 (the first term left out is below
+/// 1.2e-17): the smeared delta's weight without a libm call per voxel (std::cos was ~19 % of
+/// measureSurface).
+__attribute__((always_inline)) inline V4 cosHalfRange(const V4& v) {
+    const V4 u = v * v;
+    // 1 / (2n)!, n = 11 .. 1, alternating in sign
+    constexpr double c[11] = {-1.0 / 1124000727777607680000.0, 1.0 / 2432902008176640000.0,
+                              -1.0 / 6402373705728000.0,      1.0 / 20922789888000.0,
+                              -1.0 / 87178291200.0,           1.0 / 479001600.0,
+                              -1.0 / 3628800.0,               1.0 / 40320.0,
+                              -1.0 / 720.0,                   1.0 / 24.0,
+                              -0.5};
+    V4 r = u * c[0] + c[1];
+    for (int i = 2; i < 11; ++i) r = r * u + c[i];
+    return r * u + 1.0;
+}
+
+typedef float F4 __attribute__((vector_size(16)));
+
+/// Four consecutive floats as doubles.
+__attribute__((always_inline)) inline V4 load4(const float* p) {
+    F4 f;
+    std::memcpy(&f, p, sizeof f);
+    return __builtin_convertvector(f, V4);
+}
+
+/// The curvature terms of the four voxels (x, y, z0 .. z0 + 3) whose value is at `c` in a
+/// PaddedLeaf: gradient and Hessian by central differences (index units), then the terms.
+/// The weight w of each voxel is the smeared delta (1 + cos(pi p / eps)) / (2 eps) dx^3 =
+/// cos^2(pi p / (2 eps)) dx^3 / eps, p its value (|p| < eps for the lanes that are used).
+__attribute__((always_inline)) inline void curvatureTerms(const float* c, V4 (&d)[3],
+                                                          double halfPiOverEps,
+                                                          double dx3OverEps, double invDx,
+                                                          Terms4& out) {
+    constexpr int X = PaddedLeaf::kStrideX, Y = PaddedLeaf::kStrideY;
+    const V4 p = load4(c);
+    const V4 xm = load4(c - X), xp = load4(c + X);
+    const V4 ym = load4(c - Y), yp = load4(c + Y);
+    const V4 zm = load4(c - 1), zp = load4(c + 1);
+    d[0] = 0.5 * (xp - xm);
+    d[1] = 0.5 * (yp - ym);
+    d[2] = 0.5 * (zp - zm);
+    V4 h[6];
+    h[0] = xp - 2.0 * p + xm;  // xx
+    h[1] = yp - 2.0 * p + ym;  // yy
+    h[2] = zp - 2.0 * p + zm;  // zz
+    h[3] = 0.25 * (load4(c + X + Y) - load4(c + X - Y) - load4(c - X + Y) + load4(c - X - Y));  // xy
+    h[4] = 0.25 * (load4(c + X + 1) - load4(c + X - 1) - load4(c - X + 1) + load4(c - X - 1));  // xz
+    h[5] = 0.25 * (load4(c + Y + 1) - load4(c + Y - 1) - load4(c - Y + 1) + load4(c - Y - 1));  // yz
     const V4 g2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
     const V4 hxx = h[0], hyy = h[1], hzz = h[2], hxy = h[3], hxz = h[4], hyz = h[5];
     const V4 gHg = d[0] * (hxx * d[0] + hxy * d[1] + hxz * d[2]) +
@@ -105,23 +150,26 @@ __attribute__((always_inline)) inline void curvatureTerms(const V4 (&d)[3], cons
     out.len = len;
     out.kappa = kappa;
     out.t = kappa * kappa - 2.0 * gauss;
+    const V4 half = cosHalfRange(p * halfPiOverEps);
+    out.w = half * half * dx3OverEps;
 }
 
-void curvatureTermsPlain(const V4 (&d)[3], const V4 (&h)[6], double invDx, Terms4& out) {
-    curvatureTerms(d, h, invDx, out);
+using TermsFn = void (*)(const float*, V4 (&)[3], double, double, double, Terms4&);
+void curvatureTermsPlain(const float* c, V4 (&d)[3], double halfPiOverEps, double dx3OverEps,
+                         double invDx, Terms4& out) {
+    curvatureTerms(c, d, halfPiOverEps, dx3OverEps, invDx, out);
 }
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-__attribute__((target("avx2"))) void curvatureTermsAvx2(const V4 (&d)[3], const V4 (&h)[6],
+__attribute__((target("avx2"))) void curvatureTermsAvx2(const float* c, V4 (&d)[3],
+                                                        double halfPiOverEps, double dx3OverEps,
                                                         double invDx, Terms4& out) {
-    curvatureTerms(d, h, invDx, out);
+    curvatureTerms(c, d, halfPiOverEps, dx3OverEps, invDx, out);
 }
-using TermsFn = void (*)(const V4 (&)[3], const V4 (&)[6], double, Terms4&);
 TermsFn termsFunction() {
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2") ? curvatureTermsAvx2 : curvatureTermsPlain;
 }
 #else
-using TermsFn = void (*)(const V4 (&)[3], const V4 (&)[6], double, Terms4&);
 TermsFn termsFunction() { return curvatureTermsPlain; }
 #endif
 
@@ -139,6 +187,7 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
     const double dx = phi.voxelSize()[0], dx3 = dx * dx * dx;
     const double eps = 1.5 * dx;  // smeared-delta half-width
     const double kPi = 3.14159265358979323846;
+    const double halfPiOverEps = 0.5 * kPi / eps, dx3OverEps = dx3 / eps;
     const openvdb::math::Transform& xform = phi.transform();
 
     const double invDx = 1.0 / dx;
@@ -148,81 +197,67 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
     const openvdb::Mat4d toWorld =
         linear ? xform.baseMap()->getAffineMap()->getConstMat4() : openvdb::Mat4d::identity();
     static const TermsFn terms = termsFunction();
-    // Per leaf: count, then take the voxels within the smeared delta's support in groups of
-    // four (derivatives read scalar, curvature terms four at a time), then add their terms
-    // one voxel at a time in voxel order.
+    // Per leaf, row by row (x, y): count the active voxels, mark those within the smeared
+    // delta's support, take each half row that has one (z 0-3, 4-7) four voxels at a time,
+    // then add the marked voxels' terms one at a time in voxel order.
     auto body = [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(phi.tree());
-        LeafNeighbourhood v;
-        openvdb::Index pos[4];
-        double val[4];
+        PaddedLeaf v;
         for (std::size_t n = r.begin(); n != r.end(); ++n) {
             LeafSums s;
             const auto& leaf = leafs.leaf(n);
             const float* data = leaf.buffer().data();
-            bool moved = false;
-            int count = 0;
-            auto flush = [&] {
-                V4 d[3], h[6];
-                for (int l = 0; l < 4; ++l) {
-                    double dl[3] = {0.0, 0.0, 0.0}, hl[6] = {0, 0, 0, 0, 0, 0};
-                    if (l < count) {
-                        const openvdb::Coord c = LeafNeighbourhood::Leaf::offsetToLocalCoord(pos[l]);
-                        const int x = c[0], y = c[1], z = c[2];
-                        if (x >= 1 && x <= 6 && y >= 1 && y <= 6 && z >= 1 && z <= 6) {
-                            centralDerivatives(InLeaf{data}, x, y, z, dl, hl);
-                        } else {
-                            if (!moved) {
-                                v.moveTo(acc, leaf.origin());
-                                moved = true;
-                            }
-                            centralDerivatives(v, x, y, z, dl, hl);
-                        }
-                    }
-                    for (int a = 0; a < 3; ++a) d[a][l] = dl[a];
-                    for (int a = 0; a < 6; ++a) h[a][l] = hl[a];
-                }
-                Terms4 t;
-                terms(d, h, invDx, t);
-                for (int l = 0; l < count; ++l) {
-                    const double g2 = t.g2[l];
-                    const double gn = t.len[l] * invDx;  // |grad phi|, world units
-                    if (!(g2 > 0.0) || !std::isfinite(gn)) continue;
-                    const double p = val[l], kappa = t.kappa[l];
-                    // Smeared delta: (1 + cos(pi phi / eps)) / (2 eps); dA = delta |grad phi| dV.
-                    const double w = (1.0 + std::cos(kPi * p / eps)) / (2.0 * eps) * dx3;
-                    const double kT2 = std::max(0.0, t.t[l]);
-                    if (!std::isfinite(kT2)) {
-                        s.finite = false;
-                        continue;
-                    }
-                    const openvdb::Vec3d ijk = leaf.offsetToGlobalCoord(pos[l]).asVec3d();
-                    const openvdb::Vec3d x = linear ? toWorld.transform(ijk) : xform.indexToWorld(ijk);
-                    const openvdb::Vec3d grad(d[0][l] * invDx, d[1][l] * invDx, d[2][l] * invDx);
-                    s.area += w * gn;
-                    s.xdotn += w * x.dot(grad);
-                    s.energy += w * gn * kT2;
-                    s.kappa += w * gn * kappa;
-                }
-                count = 0;
-            };
-            // The active voxels in offset order, straight from the value mask's words.
+            bool filled = false;
             const auto& mask = leaf.getValueMask();
-            for (openvdb::Index w = 0; w < LeafNeighbourhood::Leaf::NodeMaskType::WORD_COUNT; ++w) {
-                for (std::uint64_t word = mask.template getWord<std::uint64_t>(w); word;
-                     word &= word - 1) {
-                    const openvdb::Index at = 64 * w + openvdb::Index(__builtin_ctzll(word));
+            for (int row = 0; row < 64; ++row) {
+                // the mask's words as bytes: byte (8 x + y) holds the z-bits of row (x, y)
+                const unsigned active =
+                    unsigned(mask.template getWord<std::uint64_t>(row >> 3) >> (8 * (row & 7))) & 0xffu;
+                if (active == 0) continue;
+                unsigned near = 0;  // active, finite and |p| < eps
+                for (unsigned bits = active; bits; bits &= bits - 1) {
+                    const int z = __builtin_ctz(bits);
                     ++s.band;
-                    const double p = data[at];
+                    const double p = data[8 * row + z];
                     if (!std::isfinite(p)) { s.finite = false; continue; }
                     if (std::abs(p) < dx) ++s.interface;
-                    if (std::abs(p) >= eps) continue;
-                    pos[count] = at;
-                    val[count] = p;
-                    if (++count == 4) flush();
+                    if (std::abs(p) < eps) near |= 1u << z;
+                }
+                if (near == 0) continue;
+                if (!filled) {
+                    v.fill(acc, leaf);
+                    filled = true;
+                }
+                const int x = row >> 3, y = row & 7;
+                for (int z0 = 0; z0 < 8; z0 += 4) {
+                    const unsigned lanes = (near >> z0) & 0xfu;
+                    if (lanes == 0) continue;
+                    V4 d[3];
+                    Terms4 t;
+                    terms(v.at(x, y, z0), d, halfPiOverEps, dx3OverEps, invDx, t);
+                    for (unsigned bits = lanes; bits; bits &= bits - 1) {
+                        const int l = __builtin_ctz(bits);
+                        const double g2 = t.g2[l];
+                        const double gn = t.len[l] * invDx;  // |grad phi|, world units
+                        if (!(g2 > 0.0) || !std::isfinite(gn)) continue;
+                        const double kappa = t.kappa[l];
+                        const double w = t.w[l];  // smeared delta x dx^3; dA = delta |grad phi| dV
+                        const double kT2 = std::max(0.0, t.t[l]);
+                        if (!std::isfinite(kT2)) {
+                            s.finite = false;
+                            continue;
+                        }
+                        const openvdb::Vec3d ijk =
+                            leaf.offsetToGlobalCoord(openvdb::Index(8 * row + z0 + l)).asVec3d();
+                        const openvdb::Vec3d xw = linear ? toWorld.transform(ijk) : xform.indexToWorld(ijk);
+                        const openvdb::Vec3d grad(d[0][l] * invDx, d[1][l] * invDx, d[2][l] * invDx);
+                        s.area += w * gn;
+                        s.xdotn += w * xw.dot(grad);
+                        s.energy += w * gn * kT2;
+                        s.kappa += w * gn * kappa;
+                    }
                 }
             }
-            if (count > 0) flush();
             sums[n] = s;
         }
     };
