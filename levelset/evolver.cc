@@ -61,9 +61,9 @@ StepStats Evolver::step(double dt) {
         const bool keep = renormalizationKeepsBand();
         if (keep) {
             renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded,
-                               mParams.renormScheme, &mRenormScratch);
+                               *mParams.renormScheme, &mRenormScratch);
         } else {
-            renormalize(*mGrid, mParams.renormIterations, mParams.threaded, mParams.renormScheme);
+            renormalize(*mGrid, mParams.renormIterations, mParams.threaded, *mParams.renormScheme);
         }
         bandRebuilt(!keep);
         renormSeconds += renormTimer.seconds();
@@ -92,8 +92,14 @@ const std::vector<std::string>& methodNames() {
     return names;
 }
 
+RenormScheme defaultRenormScheme(const std::string& method) {
+    return method == "iso" ? RenormScheme::Second : RenormScheme::Hjweno5;
+}
+
 std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGrid::Ptr phi,
-                                     const EvolverParams& params) {
+                                     const EvolverParams& given) {
+    EvolverParams params = given;
+    if (!params.renormScheme) params.renormScheme = defaultRenormScheme(method);
     CF_CHECK(ConfigError, phi != nullptr, "makeEvolver: null grid");
     CF_CHECK(ConfigError, phi->getGridClass() == openvdb::GRID_LEVEL_SET, "grid '",
              phi->getName(), "' is not a level set [hint: volumeToLevelSet(grid, iso, inside)]");

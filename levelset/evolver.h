@@ -37,6 +37,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -74,7 +75,9 @@ struct EvolverParams {
     /// Eikonal renormalisation iterations of OpenVDB's LevelSetTracker per renormalisation.
     int renormIterations = 1;
     /// Upwind scheme of those iterations (every method, every renormalisation it makes).
-    RenormScheme renormScheme = RenormScheme::Hjweno5;
+    /// Unset: the method's default, defaultRenormScheme(method); makeEvolver sets it, so
+    /// Evolver::params() always says which scheme runs.
+    std::optional<RenormScheme> renormScheme;
     /// "iso", "aniso": renormalise (and rebuild the band) after every K-th iteration, counted
     /// from iteration 0, and also after any iteration that brought the interface within
     /// halfWidth - 1.5 voxels of the band's edge or raised the total-curvature energy (so the
@@ -199,6 +202,14 @@ protected:
 
 /// @brief The method names makeEvolver() accepts, in a stable order.
 const std::vector<std::string>& methodNames();
+
+/// @brief The renormalisation scheme `method` uses unless EvolverParams::renormScheme says
+/// otherwise: second-order ENO for "iso", HJWENO5 for the others. On the noisy sphere and csg
+/// (docs/benchmarks.md, rows `*/renorm-scheme=*`) "iso" with second-order ENO has the lower
+/// error after 20 and 40 iterations, also on the clean anchor sphere, at 2.5x less cost per
+/// renormalisation; "aniso" keeps the csg's creases better with HJWENO5 (error 0.085 against
+/// 0.100 after 40 iterations), so it keeps HJWENO5.
+RenormScheme defaultRenormScheme(const std::string& method);
 
 /// @brief Build the evolver `method` ("mcf", "iso", "aniso", "fourth") on `phi`, which it
 /// then owns and modifies in place (pass a deep copy to keep the input). The band is widened

@@ -81,7 +81,7 @@ struct Curve {
 Row runOurs(const std::string& sceneSpec, const std::string& method, int iterations,
             double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
             int renormEvery = levelset::EvolverParams{}.renormEvery,
-            levelset::RenormScheme scheme = levelset::RenormScheme::Hjweno5,
+            std::optional<levelset::RenormScheme> scheme = std::nullopt,  // the method's default
             int normalEvery = levelset::EvolverParams{}.normalEvery) {
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
@@ -532,8 +532,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                 // How often the normals are processed (normalEvery; 1 = every iteration).
                 for (int k : {2, 4, 8}) {
                     Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr,
-                                    levelset::EvolverParams{}.renormEvery,
-                                    levelset::RenormScheme::Hjweno5, k);
+                                    levelset::EvolverParams{}.renormEvery, std::nullopt, k);
                     r.method = std::string(method) + "/normal-every=" + std::to_string(k);
                     show(r);
                     normalCadence.push_back(studyEntry(spec.str(), method, "normal_every", k, n, r));

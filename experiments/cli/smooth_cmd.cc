@@ -45,7 +45,7 @@ struct SmoothOptions {
     int renormIterations = levelset::EvolverParams{}.renormIterations;
     int renormEvery = levelset::EvolverParams{}.renormEvery;
     int normalEvery = levelset::EvolverParams{}.normalEvery;
-    std::string renormScheme = "hjweno5";
+    std::string renormScheme = "default";
     int bandWidth = 0;
     double rmsTolerance = 0.0;
     double energyGrowth = levelset::StopRules{}.energyGrowthTolerance;
@@ -97,7 +97,8 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
     CF_CHECK(ConfigError, o.inside == "higher" || o.inside == "lower", "--inside '", o.inside,
              "': expected lower or higher");
-    const levelset::RenormScheme renormScheme = levelset::parseRenormScheme(o.renormScheme);
+    std::optional<levelset::RenormScheme> renormScheme;  // unset: the method's default
+    if (o.renormScheme != "default") renormScheme = levelset::parseRenormScheme(o.renormScheme);
     Manifest manifest("smooth", global);
     manifest.recordOptions(app);
 
@@ -122,6 +123,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.halfWidthVoxels = o.bandWidth;
     params.threaded = global.effectiveThreads() > 1;
     auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
+    manifest.setParameter("renorm-scheme", levelset::renormSchemeName(*evolver->params().renormScheme));
     manifest.setParameter("dt", evolver->dt());
     manifest.setParameter("stable_dt", evolver->stableDt());
     manifest.setParameter("band_half_width_voxels", evolver->halfWidthVoxels());
@@ -224,7 +226,8 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
                     "them in between (ITK's schedule; 1: every iteration)");
     app->add_option("--renorm-scheme", o->renormScheme,
                     "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
-                    "dissipative) or first");
+                    "dissipative) or first; default: second for iso (lower error there), "
+                    "hjweno5 otherwise");
     app->add_option("--band-width", o->bandWidth, "band half-width in voxels (0: derived)");
     app->add_option("--rms-tol", o->rmsTolerance, "stop when the RMS change falls below (voxels)");
     app->add_option("--energy-growth", o->energyGrowth,

@@ -87,6 +87,16 @@ TEST(SmoothCommand, RenormSchemeAndNormalCadenceAreRecordedAndBadOnesAreOneLine)
     EXPECT_EQ(m["parameters"]["renorm-scheme"], "second");
     EXPECT_EQ(m["parameters"]["normal-every"], "2");
     fs::remove_all(out);
+    // without --renorm-scheme the manifest names the scheme the method defaults to
+    for (const auto& [method, scheme] : {std::pair<std::string, std::string>{"iso", "second"},
+                                         {"aniso", "hjweno5"}}) {
+        r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method " + method +
+                        " --iterations 1 --out " + out.string());
+        ASSERT_EQ(r.exitCode, 0) << r.err;
+        EXPECT_EQ(nlohmann::json::parse(readFile(out / "manifest.json"))["parameters"]["renorm-scheme"],
+                  scheme) << method;
+        fs::remove_all(out);
+    }
     // {bad option, what its one error line names}
     using Bad = std::pair<std::string, std::string>;
     for (const auto& [bad, named] : {Bad{"--method aniso --normal-every 0", "normal-every"},

@@ -459,6 +459,18 @@ TEST(NarrowBand, RenormSchemesParseAndEachRestoresADistance) {
         EXPECT_EQ(parseRenormScheme(renormSchemeName(s)), s);
     }
     EXPECT_THROW(parseRenormScheme("weno3"), ConfigError);
+    // Unset, the scheme is the method's default (iso: second-order ENO, docs/benchmarks.md);
+    // set, it is honoured.
+    for (const std::string& method : methodNames()) {
+        EXPECT_EQ(defaultRenormScheme(method),
+                  method == "iso" ? RenormScheme::Second : RenormScheme::Hjweno5) << method;
+        EXPECT_EQ(makeEvolver(method, makeScene("sphere,voxels=16"))->params().renormScheme,
+                  defaultRenormScheme(method)) << method;
+        EvolverParams p;
+        p.renormScheme = RenormScheme::First;
+        EXPECT_EQ(makeEvolver(method, makeScene("sphere,voxels=16"), p)->params().renormScheme,
+                  RenormScheme::First) << method;
+    }
     // Each scheme takes a distance stretched by 1.3 back towards |grad phi| = 1, and the
     // schemes are different computations (the grids differ).
     openvdb::FloatGrid::Ptr base = makeScene("sphere,voxels=32");
