@@ -96,10 +96,13 @@ RenormScheme defaultRenormScheme(const std::string& method) {
     return method == "iso" ? RenormScheme::Second : RenormScheme::Hjweno5;
 }
 
+int defaultNormalEvery(const std::string& method) { return method == "iso" ? 4 : 1; }
+
 std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGrid::Ptr phi,
                                      const EvolverParams& given) {
     EvolverParams params = given;
     if (!params.renormScheme) params.renormScheme = defaultRenormScheme(method);
+    if (!params.normalEvery) params.normalEvery = defaultNormalEvery(method);
     CF_CHECK(ConfigError, phi != nullptr, "makeEvolver: null grid");
     CF_CHECK(ConfigError, phi->getGridClass() == openvdb::GRID_LEVEL_SET, "grid '",
              phi->getName(), "' is not a level set [hint: volumeToLevelSet(grid, iso, inside)]");
@@ -110,7 +113,7 @@ std::unique_ptr<Evolver> makeEvolver(const std::string& method, openvdb::FloatGr
     CF_CHECK(ConfigError, params.normalIterations >= 0 && params.refitIterations >= 1 &&
                               params.regularizationIterations >= 0 &&
                               params.renormIterations >= 1 && params.renormEvery >= 1 &&
-                              params.normalEvery >= 1,
+                              *params.normalEvery >= 1,
              "iteration counts: normal >= 0, regularization >= 0, refit >= 1, renorm >= 1, "
              "renorm-every >= 1, normal-every >= 1");
     CF_CHECK(ConfigError, params.halfWidthVoxels >= 0, "band half-width must be >= 0 (0: derive)");

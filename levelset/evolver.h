@@ -67,8 +67,9 @@ struct EvolverParams {
     /// iterations in between only refit phi to the last target, on the inner band selected
     /// then. That is the schedule of ITK's fourth-order filters (ProcessNormals once per
     /// MaxRefitIteration iterations, or when the interface leaves the normals' band). 1: every
-    /// iteration (default). A run resumed at a multiple of K repeats the uninterrupted run.
-    int normalEvery = 1;
+    /// iteration. Unset: the method's default, defaultNormalEvery(method) (makeEvolver sets
+    /// it). A run resumed at a multiple of K repeats the uninterrupted run.
+    std::optional<int> normalEvery;
     /// Narrow-band half-width in voxels; 0: derived from the widest stencil in use
     /// (requiredHalfWidthVoxels()). A value below the requirement is a ConfigError.
     int halfWidthVoxels = 0;
@@ -210,6 +211,14 @@ const std::vector<std::string>& methodNames();
 /// renormalisation; "aniso" keeps the csg's creases better with HJWENO5 (error 0.085 against
 /// 0.100 after 40 iterations), so it keeps HJWENO5.
 RenormScheme defaultRenormScheme(const std::string& method);
+
+/// @brief How often `method` processes its normals unless EvolverParams::normalEvery says
+/// otherwise: every 4th iteration for "iso", every iteration for the others. On the noisy
+/// sphere (64 voxels) "iso" at K = 4 is ~1.8x faster per iteration for an error 1-2 % higher
+/// after 20 and 40 iterations (on the csg 1-2 % lower); "aniso" pays 2-5 % of its error and
+/// of its crease accuracy, so it processes every iteration (docs/benchmarks.md, rows
+/// `*/normal-every=*`). ITK's fourth-order filters process theirs at most once per 100.
+int defaultNormalEvery(const std::string& method);
 
 /// @brief Build the evolver `method` ("mcf", "iso", "aniso", "fourth") on `phi`, which it
 /// then owns and modifies in place (pass a deep copy to keep the input). The band is widened

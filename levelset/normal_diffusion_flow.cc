@@ -773,7 +773,7 @@ protected:
         // a band rebuild, or when this evolver's iterations were not consecutive); in between
         // phi is refit to the last target on the inner band selected then (ITK's schedule).
         const bool process = rebuilt || mTargetIteration < 0 || mIteration != mLastIteration + 1 ||
-                             mIteration % std::max(1, mParams.normalEvery) == 0;
+                             mIteration % std::max(1, *mParams.normalEvery) == 0;
         mLastIteration = mIteration;
         if (process) {
             mInner.select(mBand, kInnerBand * float(dx), threaded);

@@ -82,7 +82,7 @@ Row runOurs(const std::string& sceneSpec, const std::string& method, int iterati
             double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
             int renormEvery = levelset::EvolverParams{}.renormEvery,
             std::optional<levelset::RenormScheme> scheme = std::nullopt,  // the method's default
-            int normalEvery = levelset::EvolverParams{}.normalEvery) {
+            std::optional<int> normalEvery = std::nullopt) {  // the method's default
     levelset::EvolverParams p;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
@@ -513,9 +513,9 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
 
     // 5. Speed against accuracy (iso and aniso, noisy sphere and csg, error and energy after
     //    n and 2n iterations) of the renormalisation's cadence, renormEvery 1, 2, 4, 8; of the
-    //    normals' cadence, normalEvery 2, 4, 8 (1 is the renormEvery = 4 row); and of the
-    //    renormalisation's upwind scheme at the default cadence, HJWENO5 against second-order
-    //    ENO (cheaper, more dissipative).
+    //    normals' cadence, normalEvery 1, 2, 4, 8; and of the renormalisation's upwind scheme
+    //    at the default cadence, HJWENO5 against second-order ENO (cheaper, more
+    //    dissipative). The parameters not studied in a row are the method's defaults.
     nlohmann::json cadence = nlohmann::json::array(), schemes = nlohmann::json::array();
     nlohmann::json normalCadence = nlohmann::json::array();
     for (const char* name : {"sphere", "csg"}) {
@@ -530,7 +530,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
                     cadence.push_back(studyEntry(spec.str(), method, "renorm_every", k, n, r));
                 }
                 // How often the normals are processed (normalEvery; 1 = every iteration).
-                for (int k : {2, 4, 8}) {
+                for (int k : {1, 2, 4, 8}) {
                     Row r = runOurs(spec.str(), method, n, 0.9, kRenorm, threaded, nullptr,
                                     levelset::EvolverParams{}.renormEvery, std::nullopt, k);
                     r.method = std::string(method) + "/normal-every=" + std::to_string(k);

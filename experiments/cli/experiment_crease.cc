@@ -140,8 +140,10 @@ std::vector<Row> rowsFromCsv(const fs::path& file) {
     return rows;
 }
 
-/// The latest snapshot at or before `maxIteration` in `dir` ("NNNN.vdb"); -1 when none.
-int latestSnapshot(const fs::path& dir, int maxIteration) {
+/// The latest snapshot at or before `maxIteration` in `dir` ("NNNN.vdb") whose iteration is a
+/// multiple of `multipleOf`; -1 when none. A run resumes from one where the evolver processes
+/// its normals (EvolverParams::normalEvery), so that it repeats the uninterrupted run.
+int latestSnapshot(const fs::path& dir, int maxIteration, int multipleOf) {
     int best = -1;
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(dir, ec)) {
@@ -150,7 +152,7 @@ int latestSnapshot(const fs::path& dir, int maxIteration) {
         const std::string digits = name.substr(0, 4);
         if (digits.find_first_not_of("0123456789") != std::string::npos) continue;
         const int it = std::stoi(digits);
-        if (it <= maxIteration) best = std::max(best, it);
+        if (it <= maxIteration && it % multipleOf == 0) best = std::max(best, it);
     }
     return best;
 }
@@ -208,6 +210,7 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     params.dtFactor = o.dtFactor;
     std::unique_ptr<levelset::Evolver> evolver = levelset::makeEvolver(o.method, phi, params);
     CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
+    const int normalEvery = *evolver->params().normalEvery;
 
     // ---- fixed rendering parameters for the whole run ----
     render::RenderSettings rs;
@@ -249,9 +252,10 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         }
         rows = rowsFromCsv(outDir / "stats.csv");
         CF_CHECK(IoError, !rows.empty(), (outDir / "stats.csv").string(), ": no rows to resume from");
-        const int k = latestSnapshot(snapshotsDir, rows.back().step.iteration);
-        CF_CHECK(IoError, k >= 0, snapshotsDir.string(),
-                 ": no snapshot to resume from (the run saves one every --save-every iterations)");
+        const int k = latestSnapshot(snapshotsDir, rows.back().step.iteration, normalEvery);
+        CF_CHECK(IoError, k >= 0, snapshotsDir.string(), ": no snapshot to resume from (the run ",
+                 "saves one every --save-every iterations; ", o.method, " resumes at a multiple of ",
+                 normalEvery, ", where it processes its normals)");
         CF_CHECK(ConfigError, k < o.iterations, "--resume: the run already has ", k,
                  " iterations; give --iterations above ", k, " to continue it");
         openvdb::io::File f((snapshotsDir / frameName(k, ".vdb")).string());
@@ -354,7 +358,7 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
     const int signal = gStopSignal.load();
     if (result.status == levelset::RunStatus::Ok && rows.back().step.iteration < o.iterations) {
         // the last saved snapshot is where --resume continues
-        const int saved = latestSnapshot(snapshotsDir, rows.back().step.iteration);
+        const int saved = latestSnapshot(snapshotsDir, rows.back().step.iteration, normalEvery);
         if (signal != 0) {
             result.reason = detail::concat("interrupted by signal ", signal, " at iteration ",
                                            rows.back().step.iteration);

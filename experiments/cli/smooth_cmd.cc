@@ -44,7 +44,7 @@ struct SmoothOptions {
     int refitIterations = levelset::EvolverParams{}.refitIterations;
     int renormIterations = levelset::EvolverParams{}.renormIterations;
     int renormEvery = levelset::EvolverParams{}.renormEvery;
-    int normalEvery = levelset::EvolverParams{}.normalEvery;
+    int normalEvery = 0;  // not given: the method's default (levelset::defaultNormalEvery)
     std::string renormScheme = "default";
     int bandWidth = 0;
     double rmsTolerance = 0.0;
@@ -118,12 +118,14 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.refitIterations = o.refitIterations;
     params.renormIterations = o.renormIterations;
     params.renormEvery = o.renormEvery;
-    params.normalEvery = o.normalEvery;
+    if (app.get_option("--normal-every")->count() > 0) params.normalEvery = o.normalEvery;
     params.renormScheme = renormScheme;
     params.halfWidthVoxels = o.bandWidth;
     params.threaded = global.effectiveThreads() > 1;
     auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
+    // the values that ran, also where the method chose them
     manifest.setParameter("renorm-scheme", levelset::renormSchemeName(*evolver->params().renormScheme));
+    manifest.setParameter("normal-every", std::to_string(*evolver->params().normalEvery));
     manifest.setParameter("dt", evolver->dt());
     manifest.setParameter("stable_dt", evolver->stableDt());
     manifest.setParameter("band_half_width_voxels", evolver->halfWidthVoxels());
@@ -223,7 +225,9 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
                     "nears the band's edge)");
     app->add_option("--normal-every", o->normalEvery,
                     "iso/aniso: process the normals every K-th iteration and only refit phi to "
-                    "them in between (ITK's schedule; 1: every iteration)");
+                    "them in between (ITK's schedule; 1: every iteration); default: 4 for iso, "
+                    "1 otherwise")
+        ->default_str("method");
     app->add_option("--renorm-scheme", o->renormScheme,
                     "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
                     "dissipative) or first; default: second for iso (lower error there), "

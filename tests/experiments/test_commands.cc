@@ -87,14 +87,17 @@ TEST(SmoothCommand, RenormSchemeAndNormalCadenceAreRecordedAndBadOnesAreOneLine)
     EXPECT_EQ(m["parameters"]["renorm-scheme"], "second");
     EXPECT_EQ(m["parameters"]["normal-every"], "2");
     fs::remove_all(out);
-    // without --renorm-scheme the manifest names the scheme the method defaults to
-    for (const auto& [method, scheme] : {std::pair<std::string, std::string>{"iso", "second"},
-                                         {"aniso", "hjweno5"}}) {
-        r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method " + method +
+    // without --renorm-scheme and --normal-every the manifest names the method's defaults
+    struct Default {
+        std::string method, scheme, normalEvery;
+    };
+    for (const Default& d : {Default{"iso", "second", "4"}, Default{"aniso", "hjweno5", "1"}}) {
+        r = runCurvflow("--quiet smooth --scene sphere,voxels=20 --method " + d.method +
                         " --iterations 1 --out " + out.string());
         ASSERT_EQ(r.exitCode, 0) << r.err;
-        EXPECT_EQ(nlohmann::json::parse(readFile(out / "manifest.json"))["parameters"]["renorm-scheme"],
-                  scheme) << method;
+        const auto p = nlohmann::json::parse(readFile(out / "manifest.json"))["parameters"];
+        EXPECT_EQ(p["renorm-scheme"], d.scheme) << d.method;
+        EXPECT_EQ(p["normal-every"], d.normalEvery) << d.method;
         fs::remove_all(out);
     }
     // {bad option, what its one error line names}
@@ -121,9 +124,9 @@ TEST(BenchSmoothCommand, WithoutItkRecordsEveryStudy) {
     ASSERT_EQ(r.exitCode, 0) << r.err;
     const auto m = nlohmann::json::parse(readFile(out / "manifest.json"))["results"];
     EXPECT_FALSE(m["itk_available"].get<bool>());
-    // 2 scenes x 2 methods x 2 run lengths, times 4 renorm cadences and 3 normal cadences
+    // 2 scenes x 2 methods x 2 run lengths, times 4 renorm cadences and 4 normal cadences
     EXPECT_EQ(m["renorm_cadence"].size(), 32u);
-    EXPECT_EQ(m["normal_every"].size(), 24u);
+    EXPECT_EQ(m["normal_every"].size(), 32u);
     for (const auto& e : m["normal_every"]) {
         EXPECT_GT(e["rms_error_voxels"].get<double>(), 0.0);
         EXPECT_LT(e["rms_error_voxels"].get<double>(), 0.5);  // below the noise amplitude

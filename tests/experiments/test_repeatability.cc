@@ -202,6 +202,23 @@ TEST(Resume, InterruptedCreaseRunStopsCleanlyAndContinues) {
     expectSameCreaseRun(full, cut);
 }
 
+TEST(Resume, IsoContinuesFromASnapshotWhereItProcessedItsNormals) {
+    // iso processes its normals every 4th iteration (its default normalEvery): the run of 6
+    // iterations saved snapshots 0, 2, 4 and 6, and continuing it to 10 starts again from 4,
+    // where the uninterrupted run had processed them, not from 6, where it had not.
+    TempDir t("cf-resume-iso");
+    const fs::path full = t.path / "full", cut = t.path / "cut";
+    const std::string args = kCrease + "--method iso --save-every 2 --iterations ";
+    ASSERT_EQ(runCurvflow("--quiet " + args + "10 --out " + full.string()).exitCode, 0);
+    ASSERT_EQ(runCurvflow("--quiet " + args + "6 --out " + cut.string()).exitCode, 0);
+    const auto resumed = runCurvflow("--quiet " + args + "10 --out " + cut.string() + " --resume");
+    ASSERT_EQ(resumed.exitCode, 0) << resumed.err;
+    const nlohmann::json done = nlohmann::json::parse(slurp(cut / "manifest.json"));
+    EXPECT_EQ(done["parameters"]["resumed_from_iteration"].get<int>(), 4);
+    expectSameCreaseRun(full, cut);
+    expectSameGrid(full / "snapshots" / "0010.vdb", cut / "snapshots" / "0010.vdb");
+}
+
 TEST(Resume, NothingToResumeIsOneLine) {
     TempDir t("cf-resume-none");
     const auto r = runCurvflow("--quiet " + kCrease + "--iterations 2 --resume --out " +

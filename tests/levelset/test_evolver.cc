@@ -459,17 +459,21 @@ TEST(NarrowBand, RenormSchemesParseAndEachRestoresADistance) {
         EXPECT_EQ(parseRenormScheme(renormSchemeName(s)), s);
     }
     EXPECT_THROW(parseRenormScheme("weno3"), ConfigError);
-    // Unset, the scheme is the method's default (iso: second-order ENO, docs/benchmarks.md);
-    // set, it is honoured.
+    // Unset, the scheme and the normals' cadence are the method's defaults (iso: second-order
+    // ENO, normals every 4th iteration; docs/benchmarks.md); set, they are honoured.
     for (const std::string& method : methodNames()) {
         EXPECT_EQ(defaultRenormScheme(method),
                   method == "iso" ? RenormScheme::Second : RenormScheme::Hjweno5) << method;
-        EXPECT_EQ(makeEvolver(method, makeScene("sphere,voxels=16"))->params().renormScheme,
-                  defaultRenormScheme(method)) << method;
+        EXPECT_EQ(defaultNormalEvery(method), method == "iso" ? 4 : 1) << method;
+        const EvolverParams chosen = makeEvolver(method, makeScene("sphere,voxels=16"))->params();
+        EXPECT_EQ(chosen.renormScheme, defaultRenormScheme(method)) << method;
+        EXPECT_EQ(chosen.normalEvery, defaultNormalEvery(method)) << method;
         EvolverParams p;
         p.renormScheme = RenormScheme::First;
-        EXPECT_EQ(makeEvolver(method, makeScene("sphere,voxels=16"), p)->params().renormScheme,
-                  RenormScheme::First) << method;
+        p.normalEvery = 3;
+        const EvolverParams given = makeEvolver(method, makeScene("sphere,voxels=16"), p)->params();
+        EXPECT_EQ(given.renormScheme, RenormScheme::First) << method;
+        EXPECT_EQ(given.normalEvery, 3) << method;
     }
     // Each scheme takes a distance stretched by 1.3 back towards |grad phi| = 1, and the
     // schemes are different computations (the grids differ).
@@ -563,6 +567,7 @@ TEST(Evolver, NormalsProcessedEveryFourthIterationCostLittleAccuracy) {
     const SceneSpec truth = parseSceneSpec("sphere,voxels=32");
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
         EvolverParams every, fourth;
+        every.normalEvery = 1;  // (iso's default is 4)
         fourth.normalEvery = 4;
         auto a = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), every);
         auto b = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), fourth);
