@@ -69,8 +69,8 @@ private:
     static constexpr int index(int x, int y, int z) {
         return (x + 1) * kSide * kSide + (y + 1) * kSide + (z + 1);
     }
-    // +1: the 4-wide loads of the last half row read one float past the (+1, +1, 8) corner
-    float mData[kSide * kSide * kSide + 1] = {};
+    // the reads of a half row's stencil stay within [1, 999] (the 4-wide loads included)
+    float mData[kSide * kSide * kSide] = {};
 };
 
 #pragma GCC diagnostic ignored "-Wpsabi"  // V4 never crosses a non-inlined call
