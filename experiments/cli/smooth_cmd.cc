@@ -45,7 +45,7 @@ struct SmoothOptions {
     int renormIterations = levelset::EvolverParams{}.renormIterations;
     int renormEvery = levelset::EvolverParams{}.renormEvery;
     int normalEvery = 0;  // not given: the method's default (levelset::defaultNormalEvery)
-    std::string renormScheme = "default";
+    std::string renormScheme = "method";  // the method's default (levelset::defaultRenormScheme)
     int bandWidth = 0;
     double rmsTolerance = 0.0;
     double energyGrowth = levelset::StopRules{}.energyGrowthTolerance;
@@ -98,7 +98,7 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     CF_CHECK(ConfigError, o.inside == "higher" || o.inside == "lower", "--inside '", o.inside,
              "': expected lower or higher");
     std::optional<levelset::RenormScheme> renormScheme;  // unset: the method's default
-    if (o.renormScheme != "default") renormScheme = levelset::parseRenormScheme(o.renormScheme);
+    if (o.renormScheme != "method") renormScheme = levelset::parseRenormScheme(o.renormScheme);
     Manifest manifest("smooth", global);
     manifest.recordOptions(app);
 
@@ -124,8 +124,9 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     params.threaded = global.effectiveThreads() > 1;
     auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
     // the values that ran, also where the method chose them
-    manifest.setParameter("renorm-scheme", levelset::renormSchemeName(*evolver->params().renormScheme));
-    manifest.setParameter("normal-every", std::to_string(*evolver->params().normalEvery));
+    const levelset::EvolverParams& ran = evolver->params();
+    manifest.setParameter("renorm-scheme", levelset::renormSchemeName(*ran.renormScheme));
+    manifest.setParameter("normal-every", std::to_string(*ran.normalEvery));
     manifest.setParameter("dt", evolver->dt());
     manifest.setParameter("stable_dt", evolver->stableDt());
     manifest.setParameter("band_half_width_voxels", evolver->halfWidthVoxels());
@@ -225,13 +226,13 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
                     "nears the band's edge)");
     app->add_option("--normal-every", o->normalEvery,
                     "iso/aniso: process the normals every K-th iteration and only refit phi to "
-                    "them in between (ITK's schedule; 1: every iteration); default: 4 for iso, "
-                    "1 otherwise")
+                    "them in between (ITK's schedule; 1: every iteration); default (method): "
+                    "4 for iso, 1 otherwise")
         ->default_str("method");
     app->add_option("--renorm-scheme", o->renormScheme,
                     "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
-                    "dissipative) or first; default: second for iso (lower error there), "
-                    "hjweno5 otherwise");
+                    "dissipative) or first; default (method): second for iso (lower error "
+                    "there), hjweno5 otherwise");
     app->add_option("--band-width", o->bandWidth, "band half-width in voxels (0: derived)");
     app->add_option("--rms-tol", o->rmsTolerance, "stop when the RMS change falls below (voxels)");
     app->add_option("--energy-growth", o->energyGrowth,
