@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <vector>
 
 namespace curvflow::levelset {
@@ -154,23 +155,81 @@ __attribute__((always_inline)) inline void curvatureTerms(const float* c, V4 (&d
     out.w = half * half * dx3OverEps;
 }
 
-using TermsFn = void (*)(const float*, V4 (&)[3], double, double, double, Terms4&);
-void curvatureTermsPlain(const float* c, V4 (&d)[3], double halfPiOverEps, double dx3OverEps,
-                         double invDx, Terms4& out) {
-    curvatureTerms(c, d, halfPiOverEps, dx3OverEps, invDx, out);
+/// What the kernel needs besides phi: the smeared delta, the scale, the index-to-world map.
+struct Frame {
+    double halfPiOverEps, dx3OverEps, invDx;
+    bool linear;                          ///< toWorld is the map; else xform->indexToWorld
+    openvdb::Mat4d toWorld;
+    const openvdb::math::Transform* xform;
+};
+
+/// Per-lane partial sums of one leaf: added up lane by lane at the leaf's end.
+struct Sums4 {
+    V4 area = {0, 0, 0, 0}, xdotn = {0, 0, 0, 0}, energy = {0, 0, 0, 0}, kappa = {0, 0, 0, 0};
+    bool finite = true;
+};
+
+typedef long long L4 __attribute__((vector_size(32)));
+
+/// The terms of the four voxels (ijk.x, ijk.y, ijk.z .. ijk.z + 3), whose value is at `c` in a
+/// PaddedLeaf, added to `sums` in the lanes set in `lanes` that have |grad phi| > 0 and
+/// finite (a lane with an infinite kT^2 clears sums.finite instead). No branch per voxel:
+/// the lanes left out add an exact 0.
+__attribute__((always_inline)) inline void addTerms(const float* c, unsigned lanes,
+                                                    const openvdb::Coord& ijk, const Frame& f,
+                                                    Sums4& sums) {
+    V4 d[3];
+    Terms4 t;
+    curvatureTerms(c, d, f.halfPiOverEps, f.dx3OverEps, f.invDx, t);
+    const L4 bit = {1, 2, 4, 8};
+    const V4 zero = {0, 0, 0, 0};
+    const V4 gn = t.len * f.invDx;  // |grad phi|, world units
+    // x - x is 0 exactly when x is finite
+    const L4 use = ((L4{lanes, lanes, lanes, lanes} & bit) != 0) & (t.g2 > 0.0) & ((gn - gn) == 0.0);
+    const V4 kT2 = t.t > 0.0 ? t.t : zero;  // std::max(0.0, t): NaN gives 0
+    const L4 finite = (kT2 - kT2) == 0.0;
+    if ((use & ~finite)[0] | (use & ~finite)[1] | (use & ~finite)[2] | (use & ~finite)[3]) {
+        sums.finite = false;
+    }
+    const L4 keep = use & finite;
+    V4 xw[3];
+    if (f.linear) {  // the row-vector convention of Mat4d::transform
+        const V4 z = {double(ijk.z()), double(ijk.z() + 1), double(ijk.z() + 2), double(ijk.z() + 3)};
+        const double x = ijk.x(), y = ijk.y();
+        for (int a = 0; a < 3; ++a) {
+            xw[a] = (x * f.toWorld(0, a) + y * f.toWorld(1, a)) + z * f.toWorld(2, a) + f.toWorld(3, a);
+        }
+    } else {
+        for (int l = 0; l < 4; ++l) {
+            const openvdb::Vec3d w = f.xform->indexToWorld(ijk.offsetBy(0, 0, l).asVec3d());
+            for (int a = 0; a < 3; ++a) xw[a][l] = w[a];
+        }
+    }
+    const V4 xdotn = xw[0] * (d[0] * f.invDx) + xw[1] * (d[1] * f.invDx) + xw[2] * (d[2] * f.invDx);
+    const V4 wgn = t.w * gn;  // dA = delta |grad phi| dV
+    sums.area += keep ? wgn : zero;
+    sums.xdotn += keep ? t.w * xdotn : zero;
+    sums.energy += keep ? wgn * kT2 : zero;
+    sums.kappa += keep ? wgn * t.kappa : zero;
+}
+
+using TermsFn = void (*)(const float*, unsigned, const openvdb::Coord&, const Frame&, Sums4&);
+void addTermsPlain(const float* c, unsigned lanes, const openvdb::Coord& ijk, const Frame& f,
+                   Sums4& sums) {
+    addTerms(c, lanes, ijk, f, sums);
 }
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-__attribute__((target("avx2"))) void curvatureTermsAvx2(const float* c, V4 (&d)[3],
-                                                        double halfPiOverEps, double dx3OverEps,
-                                                        double invDx, Terms4& out) {
-    curvatureTerms(c, d, halfPiOverEps, dx3OverEps, invDx, out);
+__attribute__((target("avx2"))) void addTermsAvx2(const float* c, unsigned lanes,
+                                                  const openvdb::Coord& ijk, const Frame& f,
+                                                  Sums4& sums) {
+    addTerms(c, lanes, ijk, f, sums);
 }
 TermsFn termsFunction() {
     __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") ? curvatureTermsAvx2 : curvatureTermsPlain;
+    return __builtin_cpu_supports("avx2") ? addTermsAvx2 : addTermsPlain;
 }
 #else
-TermsFn termsFunction() { return curvatureTermsPlain; }
+TermsFn termsFunction() { return addTermsPlain; }
 #endif
 
 struct LeafSums {
@@ -190,21 +249,26 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
     const double halfPiOverEps = 0.5 * kPi / eps, dx3OverEps = dx3 / eps;
     const openvdb::math::Transform& xform = phi.transform();
 
-    const double invDx = 1.0 / dx;
     // Index-to-world without a virtual call per voxel when the map is affine (it always is
     // for the level sets built here; a frustum map falls back to the transform).
-    const bool linear = xform.isLinear();
-    const openvdb::Mat4d toWorld =
-        linear ? xform.baseMap()->getAffineMap()->getConstMat4() : openvdb::Mat4d::identity();
+    Frame frame;
+    frame.halfPiOverEps = halfPiOverEps;
+    frame.dx3OverEps = dx3OverEps;
+    frame.invDx = 1.0 / dx;
+    frame.linear = xform.isLinear();
+    frame.toWorld =
+        frame.linear ? xform.baseMap()->getAffineMap()->getConstMat4() : openvdb::Mat4d::identity();
+    frame.xform = &xform;
     static const TermsFn terms = termsFunction();
     // Per leaf, row by row (x, y): count the active voxels, mark those within the smeared
-    // delta's support, take each half row that has one (z 0-3, 4-7) four voxels at a time,
-    // then add the marked voxels' terms one at a time in voxel order.
+    // delta's support, and take each half row that has one (z 0-3, 4-7) four voxels at a
+    // time, into per-lane sums.
     auto body = [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(phi.tree());
         PaddedLeaf v;
         for (std::size_t n = r.begin(); n != r.end(); ++n) {
             LeafSums s;
+            Sums4 lanes;
             const auto& leaf = leafs.leaf(n);
             const float* data = leaf.buffer().data();
             bool filled = false;
@@ -214,15 +278,17 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
                 const unsigned active =
                     unsigned(mask.template getWord<std::uint64_t>(row >> 3) >> (8 * (row & 7))) & 0xffu;
                 if (active == 0) continue;
-                unsigned near = 0;  // active, finite and |p| < eps
-                for (unsigned bits = active; bits; bits &= bits - 1) {
-                    const int z = __builtin_ctz(bits);
-                    ++s.band;
-                    const double p = data[8 * row + z];
-                    if (!std::isfinite(p)) { s.finite = false; continue; }
-                    if (std::abs(p) < dx) ++s.interface;
-                    if (std::abs(p) < eps) near |= 1u << z;
+                unsigned finite = 0, inside = 0, near = 0;  // per z: finite, |p| < dx, < eps
+                for (unsigned z = 0; z < 8; ++z) {
+                    const double p = std::abs(double(data[8 * row + int(z)]));
+                    finite |= unsigned(p <= std::numeric_limits<double>::max()) << z;
+                    inside |= unsigned(p < dx) << z;
+                    near |= unsigned(p < eps) << z;
                 }
+                s.band += std::size_t(__builtin_popcount(active));
+                s.interface += std::size_t(__builtin_popcount(inside & active));
+                if ((finite & active) != active) s.finite = false;
+                near &= active;
                 if (near == 0) continue;
                 if (!filled) {
                     v.fill(acc, leaf);
@@ -230,34 +296,18 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
                 }
                 const int x = row >> 3, y = row & 7;
                 for (int z0 = 0; z0 < 8; z0 += 4) {
-                    const unsigned lanes = (near >> z0) & 0xfu;
-                    if (lanes == 0) continue;
-                    V4 d[3];
-                    Terms4 t;
-                    terms(v.at(x, y, z0), d, halfPiOverEps, dx3OverEps, invDx, t);
-                    for (unsigned bits = lanes; bits; bits &= bits - 1) {
-                        const int l = __builtin_ctz(bits);
-                        const double g2 = t.g2[l];
-                        const double gn = t.len[l] * invDx;  // |grad phi|, world units
-                        if (!(g2 > 0.0) || !std::isfinite(gn)) continue;
-                        const double kappa = t.kappa[l];
-                        const double w = t.w[l];  // smeared delta x dx^3; dA = delta |grad phi| dV
-                        const double kT2 = std::max(0.0, t.t[l]);
-                        if (!std::isfinite(kT2)) {
-                            s.finite = false;
-                            continue;
-                        }
-                        const openvdb::Vec3d ijk =
-                            leaf.offsetToGlobalCoord(openvdb::Index(8 * row + z0 + l)).asVec3d();
-                        const openvdb::Vec3d xw = linear ? toWorld.transform(ijk) : xform.indexToWorld(ijk);
-                        const openvdb::Vec3d grad(d[0][l] * invDx, d[1][l] * invDx, d[2][l] * invDx);
-                        s.area += w * gn;
-                        s.xdotn += w * xw.dot(grad);
-                        s.energy += w * gn * kT2;
-                        s.kappa += w * gn * kappa;
-                    }
+                    const unsigned bits = (near >> z0) & 0xfu;
+                    if (bits == 0) continue;
+                    terms(v.at(x, y, z0), bits, leaf.origin().offsetBy(x, y, z0), frame, lanes);
                 }
             }
+            for (int l = 0; l < 4; ++l) {  // lane order: thread-count independent
+                s.area += lanes.area[l];
+                s.xdotn += lanes.xdotn[l];
+                s.energy += lanes.energy[l];
+                s.kappa += lanes.kappa[l];
+            }
+            s.finite = s.finite && lanes.finite;
             sums[n] = s;
         }
     };
