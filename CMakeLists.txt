@@ -57,9 +57,10 @@ target_link_libraries(curvflow_curvature PUBLIC OpenVDB::openvdb TBB::tbb Eigen3
 # The batched curvature evaluation vectorizes its square roots only when sqrt need not set
 # errno (the values are the same: sqrt is correctly rounded either way), and gives the scalar
 # path's bits only without fused multiply-adds (which -DCURVFLOW_NATIVE=ON would allow).
-# The same for the in-place renormalisation, whose values must be LevelSetTracker's bits.
+# The same for the in-place renormalisation, whose values must be LevelSetTracker's bits, and
+# for the normal-map flow, whose AVX2 kernels must give its scalar kernels' bits.
 set_source_files_properties(curvature/measure.cc levelset/surface_measures.cc
-  levelset/narrow_band.cc
+  levelset/narrow_band.cc levelset/normal_diffusion_flow.cc
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
 
 # A module still without sources compiles one empty file, so the target graph stays whole.
