@@ -771,12 +771,50 @@ void conductance(const InnerBand& inner, const NormalField& normals, double mu, 
     });
 }
 
+#if CURVFLOW_X86
+/// divergence() for the inner voxels [b, e), e - b a multiple of 8, eight at a time: the
+/// neighbour indices load as vectors (one array per face), the values as gathers. The same
+/// float operations as InnerBand::axisDiff and in the same order: the same bits.
+__attribute__((target("avx2"))) void divergenceAvx2(const InnerBand& inner,
+                                                    const NormalField& normals, float invDx,
+                                                    float* div, std::size_t b, std::size_t e) {
+    const float* comp[3] = {normals.x.data(), normals.y.data(), normals.z.data()};
+    const __m256 half = _mm256_set1_ps(0.5f), scale = _mm256_set1_ps(invDx);
+    for (std::size_t i = b; i < e; i += 8) {
+        const __m256i self = _mm256_add_epi32(_mm256_set1_epi32(std::int32_t(i)),
+                                              _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+        __m256 d = _mm256_setzero_ps();
+        for (int a = 0; a < 3; ++a) {
+            const __m256i m = _mm256_loadu_si256(
+                reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a)].data() + i));
+            const __m256i p = _mm256_loadu_si256(
+                reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a + 1)].data() + i));
+            const __m256 diff = _mm256_sub_ps(_mm256_i32gather_ps(comp[a], p, 4),
+                                              _mm256_i32gather_ps(comp[a], m, 4));
+            // central where both neighbours exist (neither is the voxel itself)
+            const __m256 oneSided = _mm256_castsi256_ps(
+                _mm256_or_si256(_mm256_cmpeq_epi32(m, self), _mm256_cmpeq_epi32(p, self)));
+            d = _mm256_add_ps(d, _mm256_blendv_ps(_mm256_mul_ps(diff, half), diff, oneSided));
+        }
+        _mm256_storeu_ps(div + i, _mm256_mul_ps(d, scale));
+    }
+}
+#endif
+
 /// div N (1/world units) by central differences.
 void divergence(const InnerBand& inner, const NormalField& normals, double dx, bool threaded,
-                BigVector<float>& div) {
+                bool vectorized, BigVector<float>& div) {
     div.resize(inner.size());
     const float invDx = float(1.0 / dx);
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
+#if CURVFLOW_X86
+        if (vectorized) {
+            const std::size_t e8 = b + (e - b) / 8 * 8;
+            divergenceAvx2(inner, normals, invDx, div.data(), b, e8);
+            b = e8;  // the last voxels one at a time
+        }
+#endif
+        (void)vectorized;
         for (std::size_t i = b; i < e; ++i) {
             float d = 0.f;
             for (int a = 0; a < 3; ++a) {
@@ -986,7 +1024,7 @@ protected:
                 conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
             }
             diffuseNormals(mInner, mG, mParams.normalIterations, threaded, mNormals, mScratch);
-            divergence(mInner, mNormals, dx, threaded, mDivTarget);
+            divergence(mInner, mNormals, dx, threaded, mVectorized, mDivTarget);
         }
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
@@ -996,7 +1034,7 @@ protected:
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad);
-            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mDivNow);  // rows: done
+            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mVectorized, mDivNow);  // rows: done
             if (mAnisotropic) {
                 compactCurvature(mBand, mInner, dx, kRippleBand * dx, threaded, mVectorized, mKappaC);
             }
