@@ -14,6 +14,7 @@
 #include <cstddef>
 #include <cstdlib>
 #include <memory>
+#include <mutex>
 #include <new>
 #include <type_traits>
 #include <vector>
@@ -27,38 +28,77 @@ namespace curvflow {
 namespace detail {
 inline constexpr std::size_t kHugePage = std::size_t(2) << 20;      // 2 MiB pages
 
+/// `bytes` (rounded up to 2 MiB) of uninitialised memory on 2 MiB-aligned transparent huge
+/// pages; release with std::free. @throw std::bad_alloc
+void* allocateHuge(std::size_t bytes);
+
 /// `bytes` of uninitialised memory, on 2 MiB-aligned transparent huge pages from `hugeFrom`
 /// bytes on (below, malloc). @throw std::bad_alloc
 inline void* allocateBig(std::size_t bytes, std::size_t hugeFrom = std::size_t(1) << 20) {
-    void* p = nullptr;
-    if (bytes >= hugeFrom) {
-        const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
-        if (posix_memalign(&p, kHugePage, rounded) != 0) throw std::bad_alloc();
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-        madvise(p, rounded, MADV_HUGEPAGE);  // a hint: without THP it is plain memory
-#endif
-    } else {
-        p = std::malloc(bytes > 0 ? bytes : 1);
-        if (!p) throw std::bad_alloc();
-    }
+    if (bytes >= hugeFrom) return allocateHuge(bytes);
+    void* p = std::malloc(bytes > 0 ? bytes : 1);
+    if (!p) throw std::bad_alloc();
     return p;
 }
+
+/// Blocks from kPoolMin to 2 MiB come from a shared pool of huge pages.
+inline constexpr std::size_t kPoolMin = std::size_t(64) << 10;
+
+/// A buddy allocator over 2 MiB huge pages: blocks of 64 KiB .. 2 MiB in powers of two,
+/// each aligned to its size. Thread-safe. allocatePooled() uses one process-wide instance.
+class HugePagePool {
+public:
+    static constexpr int kMinOrder = 16, kMaxOrder = 21;  // 64 KiB, 2 MiB
+    /// Wholly free pages kept for reuse instead of freed (a process-wide pool keeps a few so
+    /// that an array released and allocated again does not fault in a new page).
+    explicit HugePagePool(int cachedPages = 2) : mCachedPages(cachedPages) {
+        for (auto& list : mFree) list.reserve(64);
+    }
+    HugePagePool(const HugePagePool&) = delete;
+    HugePagePool& operator=(const HugePagePool&) = delete;
+    /// Frees the cached pages (blocks still allocated are the owner's leak).
+    ~HugePagePool();
+    /// The buddy order of a block of `bytes` (kMinOrder .. kMaxOrder); bytes <= 2 MiB.
+    static int orderOf(std::size_t bytes);
+    /// A block of 2^order bytes. @throw std::bad_alloc
+    void* allocate(int order);
+    /// Return a block from allocate(order).
+    void release(void* p, int order) noexcept;
+    /// Huge pages taken from the system and not yet returned.
+    std::size_t pages() const;
+
+private:
+    std::vector<char*>& freeList(int order) { return mFree[std::size_t(order - kMinOrder)]; }
+    int mCachedPages;
+    std::size_t mPages = 0;
+    mutable std::mutex mMutex;
+    std::vector<char*> mFree[kMaxOrder - kMinOrder + 1];
+};
+
+/// `bytes` of uninitialised memory for HugePageAllocator: below kPoolMin from malloc; up to
+/// 2 MiB a block of the next power of two from a buddy allocator over shared 2 MiB huge
+/// pages (so ten arrays of 300 KiB fault in two huge pages, not ten); above, allocateHuge.
+/// Sanitizer builds take every block from malloc. Release with freePooled(p, bytes), the same
+/// bytes. Thread-safe. @throw std::bad_alloc
+void* allocatePooled(std::size_t bytes);
+void freePooled(void* p, std::size_t bytes) noexcept;
+/// false in sanitizer builds: allocatePooled() then takes every block from malloc.
+bool poolEnabled();
 }  // namespace detail
 
-/// @brief std::allocator with allocateBig() from 256 KiB: the level-set evolvers' flat arrays
-/// (a few hundred KiB to tens of MiB each, allocated when a band is built and reused while it
-/// lasts) are faulted in on huge pages. A 2 MiB page under an array of 256 KiB wastes memory
-/// (at most 2 MiB per array) to save ~0.7 ms of 4 KiB page faults on this VM.
+/// @brief std::allocator on allocatePooled(): the level-set evolvers' flat arrays (a few
+/// hundred KiB to tens of MiB each, allocated when a band is built and reused while it lasts)
+/// are faulted in on huge pages, and the arrays below 2 MiB share them. With a huge page per
+/// array, the ~35 arrays of a 64-voxel noisy sphere touched 68 MB for ~15 MB of data, and
+/// on this VM the first step paid 17-96 ms of page faults for it.
 template <class T>
 struct HugePageAllocator {
     using value_type = T;
     HugePageAllocator() = default;
     template <class U>
     HugePageAllocator(const HugePageAllocator<U>&) noexcept {}
-    T* allocate(std::size_t n) {
-        return static_cast<T*>(detail::allocateBig(n * sizeof(T), std::size_t(256) << 10));
-    }
-    void deallocate(T* p, std::size_t) noexcept { std::free(p); }
+    T* allocate(std::size_t n) { return static_cast<T*>(detail::allocatePooled(n * sizeof(T))); }
+    void deallocate(T* p, std::size_t n) noexcept { detail::freePooled(p, n * sizeof(T)); }
     template <class U>
     bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
     template <class U>
