@@ -13,7 +13,12 @@
 #include <cmath>
 #include <cstring>
 
+#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
+
+#if CURVFLOW_X86
+#include <immintrin.h>
+#endif
 
 namespace curvflow::levelset {
 
@@ -148,6 +153,125 @@ void fillPadded(const Leaf& leaf, openvdb::tree::ValueAccessor<const openvdb::Fl
     }
 }
 
+#if CURVFLOW_X86
+// The vectors never cross a non-inlined call (GCC warns at the end of the file, so the
+// pragma cannot be popped).
+#pragma GCC diagnostic ignored "-Wpsabi"
+/// Eight floats, or eight doubles (GCC/Clang vector extensions): the eight voxels of one
+/// z-row of a leaf, lane z.
+typedef float F8 __attribute__((vector_size(32)));
+typedef double D8 __attribute__((vector_size(64)));
+/// Inlined into the AVX2 caller (its vectors never cross a call).
+#define AI __attribute__((always_inline, target("avx2"))) inline
+
+/// The tracker's upwind |grad phi|^2 (math::ISGradientNormSqrd<Scheme> on a padded leaf) for
+/// the eight voxels of a row whose values start at `c`, lane by lane: the same expressions
+/// in the same types and order as OpenVDB's scalar templates (D1<FD_/BD_1ST, _2ND, _HJWENO5>,
+/// math::WENO5 with its float/double promotions, GodunovsNormSqrd with std::max/min), so the
+/// same bits (tested against LevelSetTracker). Compiled without FMA contraction.
+struct RowEikonal {
+    AI static F8 load(const float* p) {
+        F8 v;
+        std::memcpy(&v, p, sizeof v);
+        return v;
+    }
+    AI static D8 wide(F8 v) { return __builtin_convertvector(v, D8); }
+    template <class V>
+    AI static V max(V a, V b) { return a < b ? b : a; }  // std::max(a, b)
+    template <class V>
+    AI static V min(V a, V b) { return b < a ? b : a; }  // std::min(a, b)
+
+    /// math::WENO5(v1 .. v5) with its default scale2 = 0.01f.
+    AI static F8 weno5(F8 v1, F8 v2, F8 v3, F8 v4, F8 v5) {
+        const double C = 13.0 / 12.0;
+        const double eps = 1.0e-6 * static_cast<double>(0.01f);
+        const F8 a1 = v1 - 2.0f * v2 + v3, a2 = v2 - 2.0f * v3 + v4, a3 = v3 - 2.0f * v4 + v5;
+        const D8 b1 = wide(v1 - 4.0f * v2) + 3.0 * wide(v3);
+        const F8 b2f = v2 - v4;
+        const D8 b3 = 3.0 * wide(v3) - wide(4.0f * v4) + wide(v5);
+        const D8 s1 = C * wide(a1 * a1) + 0.25 * (b1 * b1) + eps;
+        const D8 s2 = C * wide(a2 * a2) + 0.25 * wide(b2f * b2f) + eps;
+        const D8 s3 = C * wide(a3 * a3) + 0.25 * (b3 * b3) + eps;
+        const D8 A1 = 0.1 / (s1 * s1), A2 = 0.6 / (s2 * s2), A3 = 0.3 / (s3 * s3);
+        const D8 w1 = wide(v1), w2 = wide(v2), w3 = wide(v3), w4 = wide(v4), w5 = wide(v5);
+        const D8 num = A1 * (2.0 * w1 - 7.0 * w2 + 11.0 * w3) + A2 * (5.0 * w3 - w2 + 2.0 * w4) +
+                       A3 * (2.0 * w3 + 5.0 * w4 - w5);
+        const F8 numF = __builtin_convertvector(num, F8);
+        return __builtin_convertvector(wide(numF) / (6.0 * (A1 + A2 + A3)), F8);
+    }
+
+    /// Forward (up) and backward (down) one-sided derivatives along the axis of stride `st`.
+    template <openvdb::math::BiasedGradientScheme Scheme>
+    AI static void oneSided(const float* c, int st, F8& up, F8& down) {
+        using openvdb::math::BiasedGradientScheme;
+        if constexpr (Scheme == openvdb::math::FIRST_BIAS) {
+            const F8 p0 = load(c);
+            up = load(c + st) - p0;       // D1<FD_1ST>: xp1 - xp0
+            down = -(load(c - st) - p0);  // D1<BD_1ST>: -(xm1 - xm0)
+        } else if constexpr (Scheme == openvdb::math::SECOND_BIAS) {
+            const F8 p0 = load(c);
+            // D1<FD_2ND>::difference(xp2, xp1, xp0) = 2 xp1 - (0.5 xp2 + 1.5 xp0); BD: minus
+            // the same of (xm2, xm1, xm0)
+            up = 2.0f * load(c + st) - (0.5f * load(c + 2 * st) + 1.5f * p0);
+            down = -(2.0f * load(c - st) - (0.5f * load(c - 2 * st) + 1.5f * p0));
+        } else {
+            static_assert(Scheme == openvdb::math::HJWENO5_BIAS, "no row kernel for this scheme");
+            F8 v[7];  // v[k] = phi at c + (k - 3) st
+            for (int k = 0; k < 7; ++k) v[k] = load(c + (k - 3) * st);
+            // D1<FD_HJWENO5>(xp3, xp2, xp1, xp0, xm1, xm2) = WENO5(xp3-xp2, xp2-xp1, xp1-xp0,
+            // xp0-xm1, xm1-xm2); D1<BD_HJWENO5>(xm3, xm2, xm1, xm0, xp1, xp2) = -the same.
+            up = weno5(v[6] - v[5], v[5] - v[4], v[4] - v[3], v[3] - v[2], v[2] - v[1]);
+            down = -weno5(v[0] - v[1], v[1] - v[2], v[2] - v[3], v[3] - v[4], v[4] - v[5]);
+        }
+    }
+
+    template <openvdb::math::BiasedGradientScheme Scheme>
+    AI static F8 normSqGrad(const float* c, const int (&stride)[3]) {
+        const F8 zero = {0, 0, 0, 0, 0, 0, 0, 0};
+        const F8 outside = load(c) > zero ? F8{1, 1, 1, 1, 1, 1, 1, 1} : zero;
+        F8 lenOut = zero, lenIn = zero;
+        for (int a = 0; a < 3; ++a) {
+            F8 up, down;
+            oneSided<Scheme>(c, stride[a], up, down);
+            const F8 om = max(down, zero), op = min(up, zero);
+            const F8 im = min(down, zero), ip = max(up, zero);
+            const F8 o = max(om * om, op * op), i = max(im * im, ip * ip);
+            lenOut = a == 0 ? o : lenOut + o;
+            lenIn = a == 0 ? i : lenIn + i;
+        }
+        return outside != zero ? lenOut : lenIn;
+    }
+};
+
+/// eikonalStep's update for one leaf, a z-row of eight voxels at a time (the active ones
+/// are written, in voxel order).
+template <openvdb::math::BiasedGradientScheme Scheme>
+__attribute__((target("avx2"))) void eikonalLeafAvx2(const Leaf& leaf, const float* pad,
+                                                     float dt, float invDx, float* o) {
+    const int stride[3] = {kPadStride[0], kPadStride[1], kPadStride[2]};
+    const F8 tol = F8{} + openvdb::math::Tolerance<float>::value();
+    const F8 one = F8{} + 1.0f, vdt = F8{} + dt, vinv = F8{} + invDx;
+    const auto& mask = leaf.getValueMask();
+    for (int row = 0; row < 64; ++row) {
+        const unsigned active =
+            unsigned(mask.template getWord<std::uint64_t>(row >> 3) >> (8 * (row & 7))) & 0xffu;
+        if (active == 0) continue;
+        const int x = row >> 3, y = row & 7;
+        const float* c = pad + (x + kPad) * kPadStride[0] + (y + kPad) * kPadStride[1] + kPad;
+        const F8 normSq = RowEikonal::normSqGrad<Scheme>(c, stride);
+        const F8 phi0 = RowEikonal::load(c);
+        const F8 rootA = (F8)_mm256_sqrt_ps((__m256)(phi0 * phi0 + normSq));
+        const F8 rootB = (F8)_mm256_sqrt_ps((__m256)normSq);
+        F8 v = phi0 / (rootA + tol);
+        v = phi0 - vdt * v * (rootB * vinv - one);
+        alignas(32) float out[8];
+        std::memcpy(out, &v, sizeof out);
+        for (unsigned bits = active; bits; bits &= bits - 1) *o++ = out[__builtin_ctz(bits)];
+    }
+}
+#undef AI
+#endif
+
 /// One explicit Euler step of the tracker's Eikonal equation at every active voxel
 /// (LevelSetTracker::Normalizer::eval with TVD_RK1, the same expressions in the same types),
 /// values written to `out` in leaf order, voxel order within a leaf.
@@ -158,6 +282,7 @@ void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
     using Gradient = openvdb::math::ISGradientNormSqrd<Scheme>;
     const float dt = dx * 0.3f;  // the tracker's dt for TVD_RK1
     const float invDx = 1.0f / dx;
+    const bool vectorized = cpuHasAvx2Fma();
     auto run = [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
         alignas(64) float pad[kPadDim * kPadDim * kPadDim];
@@ -166,6 +291,12 @@ void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
             const Leaf& leaf = leafs.leaf(n);
             fillPadded(leaf, acc, pad);
             float* o = out + first[n];
+#if CURVFLOW_X86
+            if (vectorized) {
+                eikonalLeafAvx2<Scheme>(leaf, pad, dt, invDx, o);
+                continue;
+            }
+#endif
             for (auto it = leaf.getValueMask().beginOn(); it; ++it) {
                 const openvdb::Index pos = it.pos();
                 const int x = int(pos >> 6), y = int((pos >> 3) & 7), z = int(pos & 7);
