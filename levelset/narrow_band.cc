@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 
 #include "curvature/util/cpu.h"
@@ -127,25 +128,38 @@ void fillPadded(const Leaf& leaf, openvdb::tree::ValueAccessor<const openvdb::Fl
         }
     }
     const openvdb::Coord origin = leaf.origin();
+    constexpr int kLeafStride[3] = {kDim * kDim, kDim, 1};
     for (int a = 0; a < 3; ++a) {
-        const int b = (a + 1) % 3, c = (a + 2) % 3;  // the face's two in-plane axes
-        const int leafStride[3] = {kDim * kDim, kDim, 1};
         for (int side = 0; side < 2; ++side) {
             openvdb::Coord o = origin;
             o[a] += side ? kDim : -kDim;
             const Leaf* other = acc.probeConstLeaf(o);
             const float tile = other ? 0.0f : acc.getValue(o);
+            const float* nb = other ? other->buffer().data() : nullptr;
             for (int layer = 0; layer < kPad; ++layer) {
                 // padded coordinate along a, and the neighbour's local coordinate there
                 const int pa = side ? kPad + kDim + layer : kPad - 1 - layer;
                 const int la = side ? layer : kDim - 1 - layer;
-                for (int u = 0; u < kDim; ++u) {
-                    for (int v = 0; v < kDim; ++v) {
-                        float* dst = pad + pa * kPadStride[a] + (u + kPad) * kPadStride[b] +
-                                     (v + kPad) * kPadStride[c];
-                        *dst = other ? other->buffer().data()[la * leafStride[a] +
-                                                              u * leafStride[b] + v * leafStride[c]]
-                                     : tile;
+                float* plane = pad + pa * kPadStride[a];
+                const float* from = nb ? nb + la * kLeafStride[a] : nullptr;
+                if (a < 2) {
+                    // x and y faces: the layer is 8 runs of 8 voxels along z, contiguous in
+                    // the leaf and in the block
+                    const int u = a == 0 ? 1 : 0;  // the other in-plane axis (y or x)
+                    for (int w = 0; w < kDim; ++w) {
+                        float* dst = plane + (w + kPad) * kPadStride[u] + kPad;
+                        if (from) {
+                            std::memcpy(dst, from + w * kLeafStride[u], sizeof(float) * kDim);
+                        } else {
+                            std::fill(dst, dst + kDim, tile);
+                        }
+                    }
+                } else {
+                    for (int x = 0; x < kDim; ++x) {  // z faces: one voxel per (x, y)
+                        for (int y = 0; y < kDim; ++y) {
+                            plane[(x + kPad) * kPadStride[0] + (y + kPad) * kPadStride[1]] =
+                                from ? from[x * kLeafStride[0] + y * kLeafStride[1]] : tile;
+                        }
                     }
                 }
             }
@@ -353,9 +367,14 @@ void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded,
                 Leaf& leaf = leafs.leaf(n);
                 float* data = leaf.buffer().data();
                 const float* v = sc.values.data() + sc.first[n];
-                for (auto it = leaf.getValueMask().beginOn(); it; ++it, ++v) {
-                    // (a NaN stays a NaN: the run reports it as diverged)
-                    data[it.pos()] = !last ? *v : *v > bg ? bg : *v < -bg ? -bg : *v;
+                const auto& mask = leaf.getValueMask();
+                for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
+                    for (std::uint64_t bits = mask.template getWord<std::uint64_t>(w); bits;
+                         bits &= bits - 1, ++v) {
+                        // (a NaN stays a NaN: the run reports it as diverged)
+                        data[64 * w + openvdb::Index(__builtin_ctzll(bits))] =
+                            !last ? *v : *v > bg ? bg : *v < -bg ? -bg : *v;
+                    }
                 }
             }
         };
