@@ -51,10 +51,17 @@ public:
                     }
                     for (int x = lo[0]; x < hi[0]; ++x) {
                         for (int y = lo[1]; y < hi[1]; ++y) {
-                            for (int z = lo[2]; z < hi[2]; ++z) {
-                                mData[index(x, y, z)] =
-                                    data ? data[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : tile;
+                            const float* run = data ? data + (((x & 7) << 6) | ((y & 7) << 3)) : nullptr;
+                            if (oz == 0) {  // a whole run along z, contiguous on both sides
+                                float* dst = mData + index(x, y, 0);
+                                if (run) {
+                                    std::memcpy(dst, run, sizeof(float) * kDim);
+                                } else {
+                                    std::fill(dst, dst + kDim, tile);
+                                }
+                                continue;
                             }
+                            mData[index(x, y, lo[2])] = run ? run[lo[2] & 7] : tile;
                         }
                     }
                 }
