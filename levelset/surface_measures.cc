@@ -267,6 +267,13 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
         frame.linear ? xform.baseMap()->getAffineMap()->getConstMat4() : openvdb::Mat4d::identity();
     frame.xform = &xform;
     static const TermsFn terms = termsFunction();
+    // For a float p, p < x (in double) exactly when p < the least float >= x.
+    auto floatBound = [](double x) {
+        float f = static_cast<float>(x);
+        if (double(f) < x) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+        return f;
+    };
+    const float dxBound = floatBound(dx), epsBound = floatBound(eps);
     // Per leaf, row by row (x, y): count the active voxels, mark those within the smeared
     // delta's support, and take each half row that has one (z 0-3, 4-7) four voxels at a
     // time, into per-lane sums.
@@ -287,10 +294,10 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
                 if (active == 0) continue;
                 unsigned finite = 0, inside = 0, near = 0;  // per z: finite, |p| < dx, < eps
                 for (unsigned z = 0; z < 8; ++z) {
-                    const double p = std::abs(double(data[8 * row + int(z)]));
-                    finite |= unsigned(p <= std::numeric_limits<double>::max()) << z;
-                    inside |= unsigned(p < dx) << z;
-                    near |= unsigned(p < eps) << z;
+                    const float p = std::abs(data[8 * row + int(z)]);
+                    finite |= unsigned(p <= std::numeric_limits<float>::max()) << z;
+                    inside |= unsigned(p < dxBound) << z;
+                    near |= unsigned(p < epsBound) << z;
                 }
                 s.band += std::size_t(__builtin_popcount(active));
                 s.interface += std::size_t(__builtin_popcount(inside & active));
