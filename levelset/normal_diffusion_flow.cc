@@ -501,17 +501,36 @@ __attribute__((target("avx2"))) inline void rowNeighbours(const float* field, __
     nbv[5] = _mm256_blendv_ps(c, v, mask[5]);
 }
 
+/// The face conductances of rows [b, e): (g_i + g_j) / 2 for the six faces (-x .. +z), g_j
+/// = g_i where the neighbour is not an inner voxel, as diffuseStep takes them; 48 floats per
+/// row. g is fixed while the normals diffuse, so the sub-steps load these instead.
+__attribute__((target("avx2"))) void faceConductancesAvx2(const InnerRows& rows, const float* g,
+                                                          float* out, std::size_t b, std::size_t e) {
+    const __m256 half = _mm256_set1_ps(0.5f);
+    for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
+        std::int32_t q[6];
+        __m256 mask[6];
+        rowFaces(rows, r, q, mask);
+        const __m256 gi = _mm256_loadu_ps(g + 8 * r);
+        __m256 gn[6];
+        rowNeighbours(g, gi, q, mask, gn);
+        for (int f = 0; f < 6; ++f) {
+            _mm256_storeu_ps(out + 48 * r + 8 * f, _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f])));
+        }
+    }
+}
+
 /// diffuseStep for the rows [b, e) of `rows`, eight voxels at a time, with each face's
-/// neighbours loaded as one row (no gathers). Fields are in row layout (8 floats per row).
+/// neighbours loaded as one row (no gathers). Fields are in row layout (8 floats per row);
+/// `faceG` (if not null) holds faceConductancesAvx2's 48 floats per row (null: isotropic).
 /// The same operations in the same order as diffuseStep and no FMA: the same bits (tested).
-__attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, const float* g,
+__attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, const float* faceG,
                                                      const NormalField& n, NormalField& out,
                                                      std::size_t b, std::size_t e) {
     const float* in[3] = {n.x.data(), n.y.data(), n.z.data()};
     float* to[3] = {out.x.data(), out.y.data(), out.z.data()};
     const __m256 dt = _mm256_set1_ps(kNormalDt), six = _mm256_set1_ps(6.f),
-                 half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.f),
-                 zero = _mm256_setzero_ps();
+                 one = _mm256_set1_ps(1.f), zero = _mm256_setzero_ps();
     for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
         const unsigned own = rows.lanes[r];
         std::int32_t q[6];
@@ -519,7 +538,7 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
         rowFaces(rows, r, q, mask);
         __m256 c[3], flux[3];
         for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(in[k] + 8 * r);
-        if (!g) {
+        if (!faceG) {
             for (int k = 0; k < 3; ++k) {
                 __m256 nbv[6];
                 rowNeighbours(in[k], c[k], q, mask, nbv);
@@ -528,10 +547,10 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
                 flux[k] = _mm256_sub_ps(sum, _mm256_mul_ps(six, c[k]));
             }
         } else {
-            const __m256 gi = _mm256_loadu_ps(g + 8 * r);
-            __m256 gn[6], gf[6];
-            rowNeighbours(g, gi, q, mask, gn);
-            for (int f = 0; f < 6; ++f) gf[f] = _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f]));
+            // the face conductances (g_i + g_j) / 2, made once per processing (faceG)
+            const float* gr = faceG + 48 * r;
+            __m256 gf[6];
+            for (int f = 0; f < 6; ++f) gf[f] = _mm256_loadu_ps(gr + 8 * f);
             for (int k = 0; k < 3; ++k) {
                 __m256 nbv[6];
                 rowNeighbours(in[k], c[k], q, mask, nbv);
@@ -691,17 +710,17 @@ void diffuseNormals(const InnerBand& inner, const BigVector<float>& g, int itera
 /// Fields of the row pipeline, in row layout (8 floats per row).
 struct RowScratch {
     NormalField n, regularised, next;
-    BigVector<float> g, div;
+    BigVector<float> g, div, faceG;
 };
 
 #if CURVFLOW_X86
-/// `iterations` sub-steps of diffuseRowsAvx2 on `n` (row layout); g null: conductance 1.
-void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool threaded,
+/// `iterations` sub-steps of diffuseRowsAvx2 on `n` (row layout); faceG null: conductance 1.
+void diffuseRows(const InnerRows& rows, const float* faceG, int iterations, bool threaded,
                  NormalField& n, NormalField& next) {
     next.resize(n.size());
     for (int iter = 0; iter < iterations; ++iter) {
         forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            diffuseRowsAvx2(rows, g, n, next, b, e);
+            diffuseRowsAvx2(rows, faceG, n, next, b, e);
         });
         std::swap(n, next);
     }
@@ -745,6 +764,13 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
         g.resize(count);
         gatherRows(rows, rs.g.data(), g.data(), threaded);
         gv = rs.g.data();
+    }
+    if (gv) {
+        rs.faceG.resize(48 * rows.rows());
+        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+            faceConductancesAvx2(rows, gv, rs.faceG.data(), b, e);
+        });
+        gv = rs.faceG.data();
     }
     diffuseRows(rows, gv, params.normalIterations, threaded, rs.n, rs.next);
     divergenceOf(rs.n, divTarget);
