@@ -343,11 +343,23 @@ struct NormalField {
     const BigVector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
 };
 
+/// FlatBand::gradient (index units) of every inner voxel, one array per axis: kept by "aniso"
+/// for compactCurvature4, which reads each voxel's gradient seven times.
+struct GradientField {
+    BigVector<double> x, y, z;
+};
+
 /// computeNormals for the inner voxels [b, e), one at a time.
 void computeNormalsScalar(const FlatBand& band, const InnerBand& inner, double invDx,
-                          NormalField& normals, float* normGrad, std::size_t b, std::size_t e) {
+                          NormalField& normals, float* normGrad, GradientField* grad,
+                          std::size_t b, std::size_t e) {
     for (std::size_t k = b; k < e; ++k) {
         const openvdb::Vec3d g = band.gradient(inner.full[k]);
+        if (grad) {
+            grad->x[k] = g[0];
+            grad->y[k] = g[1];
+            grad->z[k] = g[2];
+        }
         const double len = g.length();
         const bool ok = len > 0.0 && std::isfinite(len);
         const Vec3f n = ok ? Vec3f(g / len) : Vec3f(0.f);
@@ -385,7 +397,8 @@ __attribute__((target("avx2"))) inline __m256d length4(const __m256d (&g)[3]) {
 __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
                                                         const InnerBand& inner, double invDx,
                                                         NormalField& normals, float* normGrad,
-                                                        std::size_t b, std::size_t e) {
+                                                        GradientField* grad, std::size_t b,
+                                                        std::size_t e) {
     const __m256d zero = _mm256_setzero_pd(), inf = _mm256_set1_pd(HUGE_VAL),
                   scale = _mm256_set1_pd(invDx);
     std::size_t k = b;
@@ -394,6 +407,11 @@ __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
                                      inner.full[k + 3]};
         __m256d g[3];
         gradient4(band, idx, g);
+        if (grad) {
+            _mm256_storeu_pd(grad->x.data() + k, g[0]);
+            _mm256_storeu_pd(grad->y.data() + k, g[1]);
+            _mm256_storeu_pd(grad->z.data() + k, g[2]);
+        }
         const __m256d len = length4(g);
         const __m256d ok = _mm256_and_pd(_mm256_cmp_pd(len, zero, _CMP_GT_OQ),
                                          _mm256_cmp_pd(len, inf, _CMP_LT_OQ));
@@ -407,21 +425,28 @@ __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
 #endif
 
 /// N0 = grad phi / |grad phi|, and |grad phi| (world units), on the inner band.
+/// `grad` (if not null) gets the gradients too.
 void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
-                    bool vectorized, NormalField& normals, BigVector<float>& normGrad) {
+                    bool vectorized, NormalField& normals, BigVector<float>& normGrad,
+                    GradientField* grad = nullptr) {
     normals.resize(inner.size());
     normGrad.resize(inner.size());
+    if (grad) {
+        grad->x.resize(inner.size());
+        grad->y.resize(inner.size());
+        grad->z.resize(inner.size());
+    }
     const double invDx = 1.0 / dx;
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
 #if CURVFLOW_X86
         if (vectorized) {
             const std::size_t e4 = b + (e - b) / 4 * 4;
-            computeNormalsAvx2(band, inner, invDx, normals, normGrad.data(), b, e4);
+            computeNormalsAvx2(band, inner, invDx, normals, normGrad.data(), grad, b, e4);
             b = e4;  // the last voxels one at a time
         }
 #endif
         (void)vectorized;
-        computeNormalsScalar(band, inner, invDx, normals, normGrad.data(), b, e);
+        computeNormalsScalar(band, inner, invDx, normals, normGrad.data(), grad, b, e);
     });
 }
 
@@ -887,12 +912,25 @@ double compactCurvatureAt(const FlatBand& band, std::int32_t i) {
 /// roots and divisions in AVX2 vectors of doubles. The same double operations in the same
 /// order (a lane whose face voxel is missing, or whose |grad phi| is 0, takes the scalar
 /// code's branch by a blend) and no FMA: the same bits (tested).
+/// The gradients of the inner voxels at[0..3], from a GradientField.
+__attribute__((target("avx2"), always_inline)) inline void cachedGradient4(
+    const GradientField& grad, const std::size_t (&at)[4], __m256d (&g)[3]) {
+    g[0] = _mm256_setr_pd(grad.x[at[0]], grad.x[at[1]], grad.x[at[2]], grad.x[at[3]]);
+    g[1] = _mm256_setr_pd(grad.y[at[0]], grad.y[at[1]], grad.y[at[2]], grad.y[at[3]]);
+    g[2] = _mm256_setr_pd(grad.z[at[0]], grad.z[at[1]], grad.z[at[2]], grad.z[at[3]]);
+}
+
+/// The gradients come from `grad` (computeNormals' of this phi): voxel idx[l] is inner voxel
+/// k[l], and a face neighbour that is not an inner voxel has its gradient computed here.
 __attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
+                                                       const InnerBand& inner,
+                                                       const GradientField& grad,
                                                        const std::int32_t (&idx)[4],
+                                                       const std::size_t (&k)[4],
                                                        double (&out)[4]) {
     const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
     __m256d gi[3];
-    gradient4(band, idx, gi);
+    cachedGradient4(grad, k, gi);
     const __m256d gl = length4(gi);
     const __m256d glOk = _mm256_cmp_pd(gl, zero, _CMP_GT_OQ);
     auto phiAt = [&](std::int32_t i) { return double(band.phi[std::size_t(i)]); };
@@ -909,7 +947,17 @@ __attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
                 _mm256_setr_epi64x(j[0], j[1], j[2], j[3]),
                 _mm256_setr_epi64x(idx[0], idx[1], idx[2], idx[3])));
             __m256d gj[3];
-            gradient4(band, j, gj);
+            std::size_t kj[4];
+            bool outside = false;  // a face voxel in the band but not in the inner band
+            for (int l = 0; l < 4; ++l) {
+                kj[l] = std::size_t(inner.nb[std::size_t(2 * a + s)][k[l]]);
+                outside = outside || (kj[l] == k[l] && j[l] != idx[l]);
+            }
+            if (outside) {
+                gradient4(band, j, gj);  // (a missing voxel's lane is blended away below)
+            } else {
+                cachedGradient4(grad, kj, gj);
+            }
             const __m256d pj = _mm256_setr_pd(phiAt(j[0]), phiAt(j[1]), phiAt(j[2]), phiAt(j[3]));
             const __m256d d = s ? _mm256_sub_pd(pj, pi) : _mm256_sub_pd(pi, pj);
             __m256d len2 = _mm256_mul_pd(d, d);
@@ -941,9 +989,11 @@ __attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
 /// faces) and shows as a stripe texture in total curvature. kappa_c - div N0 is ~0 on smooth
 /// surfaces and large on the ripple; "aniso" adds it, times its conductance g so that kept
 /// creases keep a zero force. Ripple at iteration 40: 0.005 voxel.
-/// `vectorized`: four voxels at a time in AVX2 (compactCurvature4), the same bits.
-void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, double limit,
-                      bool threaded, bool vectorized, BigVector<float>& kappa) {
+/// `vectorized`: four voxels at a time in AVX2 (compactCurvature4, with the gradients of
+/// `grad`), the same bits.
+void compactCurvature(const FlatBand& band, const InnerBand& inner, const GradientField& grad,
+                      double dx, double limit, bool threaded, bool vectorized,
+                      BigVector<float>& kappa) {
     kappa.resize(inner.size());
     const double invDx = 1.0 / dx;
     (void)vectorized;
@@ -966,7 +1016,7 @@ void compactCurvature(const FlatBand& band, const InnerBand& inner, double dx, d
                 at[queued] = k;
                 if (++queued == 4) {
                     double sum[4];
-                    compactCurvature4(band, idx, sum);
+                    compactCurvature4(band, inner, grad, idx, at, sum);
                     for (int l = 0; l < 4; ++l) kappa[at[l]] = float(sum[l] * invDx);
                     queued = 0;
                 }
@@ -1030,7 +1080,8 @@ protected:
             mRows.build(mBand, mInner, threaded);
             rows = &mRows;
         }
-        computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad);
+        GradientField* grad = mAnisotropic && mVectorized ? &mGrad : nullptr;
+        computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, grad);
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy), and take
         //    div N (the refit's target) and div N0 (its first current value).
@@ -1059,10 +1110,10 @@ protected:
         maxChange = 0.0;
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
-            if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad);
+            if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, grad);
             if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mVectorized, mDivNow);  // rows: done
             if (mAnisotropic) {
-                compactCurvature(mBand, mInner, dx, kRippleBand * dx, threaded, mVectorized, mKappaC);
+                compactCurvature(mBand, mInner, mGrad, dx, kRippleBand * dx, threaded, mVectorized, mKappaC);
             }
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 for (std::size_t i = b; i < e; ++i) {
@@ -1121,6 +1172,7 @@ private:
     InnerRows mRows;
     RowScratch mRowScratch;
     NormalField mN0, mNormals, mRegularised, mScratch;
+    GradientField mGrad;  ///< aniso, vectorized: the gradients computeNormals made
     BigVector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
     BigVector<float> mKappaC;
 };
