@@ -37,6 +37,7 @@
 
 #include "curvature/util/big_buffer.h"
 #include "curvature/util/cpu.h"
+#include "curvature/util/math.h"
 #include "levelset/band_update.h"
 #include "levelset/flows.h"
 #include "levelset/narrow_band.h"
@@ -127,7 +128,7 @@ struct FlatBand {
             for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
                 l.words[w] = mask.template getWord<std::uint64_t>(w);
                 l.wordStart[w] = c;
-                c += std::int32_t(__builtin_popcountll(l.words[w]));
+                c += std::int32_t(popcount64(l.words[w]));
             }
             count += c;
         }
@@ -158,7 +159,7 @@ struct FlatBand {
             const std::uint64_t bit = std::uint64_t(1) << (pos & 63);
             if (!(word & bit)) return -1;
             return l.first + l.wordStart[pos >> 6] +
-                   std::int32_t(__builtin_popcountll(word & (bit - 1)));
+                   std::int32_t(popcount64(word & (bit - 1)));
         };
         leafFirst.resize(nLeafs);
         leafFace.resize(nLeafs);
@@ -688,7 +689,7 @@ __attribute__((target("avx2"))) void scatterRowsAvx2(const InnerRows& rows, cons
                                                      float* out, std::size_t b, std::size_t e) {
     for (std::size_t r = b; r < e; ++r) {
         const unsigned m = rows.lanes[r];
-        const __m256 run = _mm256_maskload_ps(compact + rows.first[r], firstLanes(__builtin_popcount(m)));
+        const __m256 run = _mm256_maskload_ps(compact + rows.first[r], firstLanes(popcount64(m)));
         const __m256 v = _mm256_permutevar8x32_ps(run, unpackNibbles(kLaneTables.expand[m]));
         _mm256_storeu_ps(out + 8 * r, _mm256_and_ps(v, laneMask(m)));
     }
@@ -701,7 +702,7 @@ __attribute__((target("avx2"))) void gatherRowsAvx2(const InnerRows& rows, const
         const unsigned m = rows.lanes[r];
         const __m256 v = _mm256_permutevar8x32_ps(_mm256_loadu_ps(in + 8 * r),
                                                   unpackNibbles(kLaneTables.compress[m]));
-        _mm256_maskstore_ps(compact + rows.first[r], firstLanes(__builtin_popcount(m)), v);
+        _mm256_maskstore_ps(compact + rows.first[r], firstLanes(popcount64(m)), v);
     }
 }
 

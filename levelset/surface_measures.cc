@@ -12,6 +12,8 @@
 #include <limits>
 #include <vector>
 
+#include "curvature/util/math.h"
+
 namespace curvflow::levelset {
 
 namespace {
@@ -299,8 +301,8 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
                     inside |= unsigned(p < dxBound) << z;
                     near |= unsigned(p < epsBound) << z;
                 }
-                s.band += std::size_t(__builtin_popcount(active));
-                s.interface += std::size_t(__builtin_popcount(inside & active));
+                s.band += std::size_t(popcount64(active));
+                s.interface += std::size_t(popcount64(inside & active));
                 if ((finite & active) != active) s.finite = false;
                 near &= active;
                 if (near == 0) continue;

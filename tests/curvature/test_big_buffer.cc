@@ -1,6 +1,7 @@
 // SPDX-License-Identifier: Apache-2.0
 // BigVector's allocator: the huge-page buddy pool must hand out disjoint, aligned blocks that
-// keep their contents whatever the order of allocation and release.
+// keep their contents whatever the order of allocation and release. And the inlined
+// popcount the band builds use.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,6 +11,7 @@
 #include <vector>
 
 #include "curvature/util/big_buffer.h"
+#include "curvature/util/math.h"
 
 namespace curvflow {
 namespace {
@@ -81,6 +83,21 @@ TEST(HugePagePool, BlocksAreAlignedToTheirSizeShareHugePagesAndMergeBack) {
     EXPECT_EQ(pool.pages(), 1u) << "the page of the last block is still in use";
     pool.release(all.back().first, all.back().second);
     EXPECT_EQ(pool.pages(), 0u);
+}
+
+TEST(Bits, Popcount64CountsTheSetBitsOfEveryWord) {
+    std::mt19937_64 rng(11);
+    for (int i = 0; i < 20000; ++i) {
+        // random words of every density, and the edges
+        std::uint64_t x = rng();
+        if (i % 3 == 1) x &= rng();
+        if (i % 3 == 2) x |= rng();
+        if (i == 0) x = 0;
+        if (i == 1) x = ~std::uint64_t(0);
+        int bits = 0;
+        for (int b = 0; b < 64; ++b) bits += int((x >> b) & 1u);
+        ASSERT_EQ(popcount64(x), bits) << std::hex << x;
+    }
 }
 
 }  // namespace
