@@ -43,16 +43,16 @@ StepStats Evolver::measure() const {
     s.bandVoxels = m.bandVoxels;
     s.interfaceVoxels = m.interfaceVoxels;
     s.finite = m.finite;
+    mEnergy = s.energy;  // phi is changed only by step() (gridPtr()'s contract)
+    mHaveEnergy = true;
     return s;
 }
 
 StepStats Evolver::step(double dt) {
     WallTimer timer;
     const bool watchEnergy = renormalizesWhenEnergyRises();
-    if (watchEnergy && !mHaveEnergy) {  // first step, or resumed: the energy of phi now
-        mEnergy = measure().energy;
-        mHaveEnergy = true;
-    }
+    if (watchEnergy && !mHaveEnergy) measure();  // resumed, or not measured yet: sets mEnergy
+    const double energyBefore = mEnergy;  // (measure() below overwrites mEnergy)
     double rms = 0.0, maxChange = 0.0;
     bool finite = std::isfinite(dt) && dt > 0.0 && advance(dt, rms, maxChange);
     double renormSeconds = 0.0;
@@ -73,7 +73,7 @@ StepStats Evolver::step(double dt) {
     ++mIteration;
     mTime += dt;
     StepStats s = measure();
-    if (finite && s.finite && !due && watchEnergy && s.energy > mEnergy) {
+    if (finite && s.finite && !due && watchEnergy && s.energy > energyBefore) {
         renorm();
         s = measure();
     }

@@ -193,8 +193,10 @@ protected:
     int mHalfWidth = 3;
     int mIteration = 0;
     double mTime = 0.0;
-    double mEnergy = 0.0;      ///< energy after the last step (renormalizesWhenEnergyRises)
-    bool mHaveEnergy = false;  ///< false: measure phi before the next step
+    /// Energy of phi now (renormalizesWhenEnergyRises): set by every step and by measure(),
+    /// so that the first step does not measure the input again after run() has.
+    mutable double mEnergy = 0.0;
+    mutable bool mHaveEnergy = false;  ///< false: measure phi before the next step
     RenormScratch mRenormScratch;  ///< kept between in-place renormalisations
 
     friend std::unique_ptr<Evolver> makeEvolver(const std::string&, openvdb::FloatGrid::Ptr,
