@@ -109,14 +109,14 @@ struct FlatBand {
         openvdb::tree::LeafManager<openvdb::FloatTree> leafs(grid.tree());
         const std::size_t nLeafs = leafs.leafCount();
         // A voxel's index: its leaf's first index plus the active voxels before it in the
-        // leaf (popcount over the value mask's 64-bit words). No index tree is allocated
-        // (on this VM a page fault costs ~12 us, so a tree the size of the band costs more
-        // than the whole build).
+        // leaf, counted row by row (a row is the 8 voxels along z at one x, y: one byte of the
+        // value mask). No index tree is allocated (on this VM a page fault costs ~12 us, so a
+        // tree the size of the band costs more than the whole build).
         struct LeafInfo {
             std::int32_t first;
-            std::int32_t wordStart[Leaf::NodeMaskType::WORD_COUNT];
-            std::uint64_t words[Leaf::NodeMaskType::WORD_COUNT];  // bit i = voxel offset i
-            std::int32_t face[6];  // leaf numbers of the face neighbours, -1 where none
+            std::int32_t rowStart[64];  // active voxels of the leaf before row x * 8 + y
+            std::uint8_t rowBits[64];   // bit z: voxel (x, y, z) is active
+            std::int32_t face[6];       // leaf numbers of the face neighbours, -1 where none
         };
         BigVector<LeafInfo> info(nLeafs);
         std::int32_t count = 0;
@@ -125,10 +125,12 @@ struct FlatBand {
             LeafInfo& l = info[n];
             l.first = count;
             std::int32_t c = 0;
-            for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) {
-                l.words[w] = mask.template getWord<std::uint64_t>(w);
-                l.wordStart[w] = c;
-                c += std::int32_t(popcount64(l.words[w]));
+            for (int r = 0; r < 64; ++r) {
+                const unsigned bits =
+                    unsigned(mask.template getWord<std::uint64_t>(openvdb::Index(r >> 3)) >> (8 * (r & 7))) & 0xffu;
+                l.rowBits[r] = std::uint8_t(bits);
+                l.rowStart[r] = c;
+                c += popcount64(bits);
             }
             count += c;
         }
@@ -154,12 +156,14 @@ struct FlatBand {
                 }
             });
         }
-        auto indexOf = [&](const LeafInfo& l, openvdb::Index pos) -> std::int32_t {
-            const std::uint64_t word = l.words[pos >> 6];
-            const std::uint64_t bit = std::uint64_t(1) << (pos & 63);
-            if (!(word & bit)) return -1;
-            return l.first + l.wordStart[pos >> 6] +
-                   std::int32_t(popcount64(word & (bit - 1)));
+        // The index of voxel (row r, z) of a leaf, -1 where it is not active.
+        auto indexOf = [](const LeafInfo& l, int r, int z) -> std::int32_t {
+            const unsigned bits = l.rowBits[r];
+            if (!((bits >> z) & 1u)) return -1;
+            return l.first + l.rowStart[r] + popcount64(bits & ((1u << z) - 1u));
+        };
+        auto inLeaf = [&](std::int32_t leaf, int r, int z) -> std::int32_t {
+            return leaf >= 0 ? indexOf(info[std::size_t(leaf)], r, z) : -1;
         };
         leafFirst.resize(nLeafs);
         leafFace.resize(nLeafs);
@@ -173,32 +177,31 @@ struct FlatBand {
         phi.resize(std::size_t(count));
         leafCount = grid.tree().leafCount();
         activeVoxels = grid.tree().activeVoxelCount();
-        constexpr int kStride[3] = {kDim * kDim, kDim, 1};
+        static_assert(kDim == 8, "rows of 8 voxels: one byte of the value mask");
         forEachLeaf(nLeafs, threaded, [&](std::size_t n) {
             Leaf& leaf = leafs.leaf(n);
             const LeafInfo& l = info[n];
             float* data = leaf.buffer().data();
-            std::int32_t i = l.first;
-            for (auto it = leaf.cbeginValueOn(); it; ++it, ++i) {
-                const openvdb::Index pos = it.pos();
-                value[std::size_t(i)] = data + pos;
-                slot[std::size_t(i)] = std::uint32_t(n) * Leaf::SIZE + pos;
-                const Coord local = Leaf::offsetToLocalCoord(pos);
-                Neighbours& out = nb[std::size_t(i)];
-                for (int a = 0; a < 3; ++a) {
-                    for (int s = 0; s < 2; ++s) {
-                        const int c = local[a] + (s ? 1 : -1);
-                        std::int32_t j;
-                        if (c >= 0 && c < kDim) {
-                            j = indexOf(l, openvdb::Index(int(pos) + (s ? kStride[a] : -kStride[a])));
-                        } else {
-                            const std::int32_t other = l.face[2 * a + s];
-                            // wrap to the far side of the neighbouring leaf
-                            const int wrapped = int(pos) + (s ? -(kDim - 1) : (kDim - 1)) * kStride[a];
-                            j = other >= 0 ? indexOf(info[std::size_t(other)], openvdb::Index(wrapped)) : -1;
-                        }
-                        out[std::size_t(2 * a + s)] = j >= 0 ? j : i;
-                    }
+            for (int r = 0; r < 64; ++r) {
+                const unsigned bits = l.rowBits[r];
+                if (!bits) continue;
+                const int x = r >> 3, y = r & 7;
+                std::int32_t i = l.first + l.rowStart[r];
+                for (unsigned rest = bits; rest; rest &= rest - 1, ++i) {
+                    const int z = __builtin_ctz(rest);
+                    const openvdb::Index pos = openvdb::Index(8 * r + z);
+                    value[std::size_t(i)] = data + pos;
+                    slot[std::size_t(i)] = std::uint32_t(n) * Leaf::SIZE + pos;
+                    // -x, +x, -y, +y, -z, +z; across a leaf face, the far side of the neighbour
+                    const std::int32_t j[6] = {
+                        x > 0 ? indexOf(l, r - 8, z) : inLeaf(l.face[0], 56 + y, z),
+                        x < 7 ? indexOf(l, r + 8, z) : inLeaf(l.face[1], y, z),
+                        y > 0 ? indexOf(l, r - 1, z) : inLeaf(l.face[2], 8 * x + 7, z),
+                        y < 7 ? indexOf(l, r + 1, z) : inLeaf(l.face[3], 8 * x, z),
+                        z > 0 ? ((bits >> (z - 1)) & 1u ? i - 1 : -1) : inLeaf(l.face[4], r, 7),
+                        z < 7 ? ((bits >> (z + 1)) & 1u ? i + 1 : -1) : inLeaf(l.face[5], r, 0)};
+                    Neighbours& out = nb[std::size_t(i)];
+                    for (int f = 0; f < 6; ++f) out[std::size_t(f)] = j[f] >= 0 ? j[f] : i;
                 }
             }
         });
