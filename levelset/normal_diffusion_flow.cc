@@ -530,9 +530,12 @@ __attribute__((target("avx2"))) inline void rowNeighbours(const float* field, __
     nbv[5] = _mm256_blendv_ps(c, v, mask[5]);
 }
 
-/// The face conductances of rows [b, e): (g_i + g_j) / 2 for the six faces (-x .. +z), g_j
-/// = g_i where the neighbour is not an inner voxel, as diffuseStep takes them; 48 floats per
-/// row. g is fixed while the normals diffuse, so the sub-steps load these instead.
+/// The face conductances of rows [b, e): (g_i + g_j) / 2 for the six faces (-x .. +z), and
+/// +0 where the neighbour is not an inner voxel; 48 floats per row. g is fixed while the
+/// normals diffuse, so the sub-steps load these instead, and a missing neighbour needs no
+/// blend: its term is +0 times a finite difference, a +-0 that leaves the running sum's bits
+/// as they are (the sum starts at +0 and can never become -0), which is the scalar kernel's
+/// g_f (N_i - N_i) = +0.
 __attribute__((target("avx2"))) void faceConductancesAvx2(const InnerRows& rows, const float* g,
                                                           float* out, std::size_t b, std::size_t e) {
     const __m256 half = _mm256_set1_ps(0.5f);
@@ -544,7 +547,8 @@ __attribute__((target("avx2"))) void faceConductancesAvx2(const InnerRows& rows,
         __m256 gn[6];
         rowNeighbours(g, gi, q, mask, gn);
         for (int f = 0; f < 6; ++f) {
-            _mm256_storeu_ps(out + 48 * r + 8 * f, _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f])));
+            const __m256 gf = _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f]));
+            _mm256_storeu_ps(out + 48 * r + 8 * f, _mm256_and_ps(gf, mask[f]));
         }
     }
 }
@@ -560,14 +564,16 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
     float* to[3] = {out.x.data(), out.y.data(), out.z.data()};
     const __m256 dt = _mm256_set1_ps(kNormalDt), six = _mm256_set1_ps(6.f),
                  one = _mm256_set1_ps(1.f), zero = _mm256_setzero_ps();
+    const __m256i down = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6),
+                  up = _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7);
     for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
         const unsigned own = rows.lanes[r];
         std::int32_t q[6];
-        __m256 mask[6];
-        rowFaces(rows, r, q, mask);
         __m256 c[3], flux[3];
         for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(in[k] + 8 * r);
         if (!faceG) {
+            __m256 mask[6];
+            rowFaces(rows, r, q, mask);
             for (int k = 0; k < 3; ++k) {
                 __m256 nbv[6];
                 rowNeighbours(in[k], c[k], q, mask, nbv);
@@ -576,13 +582,19 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
                 flux[k] = _mm256_sub_ps(sum, _mm256_mul_ps(six, c[k]));
             }
         } else {
-            // the face conductances (g_i + g_j) / 2, made once per processing (faceG)
+            // the face conductances, +0 across missing neighbours (faceConductancesAvx2)
+            for (int f = 0; f < 6; ++f) q[f] = rows.nb[std::size_t(f)][r];
             const float* gr = faceG + 48 * r;
             __m256 gf[6];
             for (int f = 0; f < 6; ++f) gf[f] = _mm256_loadu_ps(gr + 8 * f);
             for (int k = 0; k < 3; ++k) {
+                const float* field = in[k];
                 __m256 nbv[6];
-                rowNeighbours(in[k], c[k], q, mask, nbv);
+                for (int f = 0; f < 4; ++f) nbv[f] = _mm256_loadu_ps(field + 8 * std::size_t(q[f]));
+                nbv[4] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], down),
+                                         _mm256_set1_ps(field[8 * std::size_t(q[4]) + 7]), 0x01);
+                nbv[5] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], up),
+                                         _mm256_set1_ps(field[8 * std::size_t(q[5])]), 0x80);
                 __m256 sum = zero;
                 for (int f = 0; f < 6; ++f) {
                     sum = _mm256_add_ps(sum, _mm256_mul_ps(gf[f], _mm256_sub_ps(nbv[f], c[k])));
