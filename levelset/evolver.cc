@@ -63,7 +63,8 @@ StepStats Evolver::step(double dt) {
             renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded,
                                *mParams.renormScheme, &mRenormScratch);
         } else {
-            renormalize(*mGrid, mParams.renormIterations, mParams.threaded, *mParams.renormScheme);
+            renormalize(*mGrid, mParams.renormIterations, mParams.threaded, *mParams.renormScheme,
+                        &mRenormScratch);
         }
         bandRebuilt(!keep);
         renormSeconds += renormTimer.seconds();

@@ -3,6 +3,8 @@
 
 #include <openvdb/math/Operators.h>
 #include <openvdb/tools/LevelSetTracker.h>
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -89,7 +91,8 @@ void resizeBand(openvdb::FloatGrid& phi, int halfWidthVoxels, bool threaded) {
     tracker.resize(static_cast<openvdb::Index>(halfWidthVoxels));
 }
 
-void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded, RenormScheme scheme) {
+void renormalizeByTracker(openvdb::FloatGrid& phi, int iterations, bool threaded,
+                          RenormScheme scheme) {
     Tracker tracker(phi);
     configure(tracker, std::max(1, iterations), threaded, scheme);
     tracker.track();
@@ -381,6 +384,39 @@ void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded,
         const tbb::blocked_range<std::size_t> range(0, nLeafs, 8);
         if (threaded) tbb::parallel_for(range, store); else store(range);
     }
+}
+
+void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded, RenormScheme scheme,
+                 RenormScratch* scratch) {
+    checkLevelSet(phi);
+    // 1. LevelSetTracker::track's dilation: one face layer, new voxels keep their inactive
+    //    value (+-background), tiles are left alone.
+    {
+        openvdb::tree::LeafManager<openvdb::FloatTree> leafs(phi.tree());
+        openvdb::tools::dilateActiveValues(leafs, 1, openvdb::tools::NN_FACE,
+                                           openvdb::tools::IGNORE_TILES, threaded);
+    }
+    // 2. Its normalize, by the in-place iterations (the same bits), whose final clamp to
+    //    +-background changes nothing the trim below keeps.
+    renormalizeInPlace(phi, iterations, threaded, scheme, scratch);
+    // 3. Its prune: trim (TrimMode::kAll) the voxels at or beyond +-background to inactive
+    //    +-background, then drop the leaves left without active voxels.
+    const float gamma = phi.background();
+    openvdb::tree::LeafManager<openvdb::FloatTree> leafs(phi.tree());
+    auto trim = [&](const openvdb::tree::LeafManager<openvdb::FloatTree>::LeafRange& r) {
+        for (auto leaf = r.begin(); leaf; ++leaf) {
+            for (auto it = leaf->beginValueOn(); it; ++it) {
+                const float v = *it;
+                if (v <= -gamma) {
+                    leaf->setValueOff(it.pos(), -gamma);
+                } else if (v >= gamma) {
+                    leaf->setValueOff(it.pos(), gamma);
+                }
+            }
+        }
+    };
+    if (threaded) tbb::parallel_for(leafs.leafRange(), trim); else trim(leafs.leafRange());
+    openvdb::tools::pruneLevelSet(phi.tree(), threaded);
 }
 
 void renormalizeInPlaceByTracker(openvdb::FloatGrid& phi, int iterations, bool threaded,

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -553,6 +554,48 @@ TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
                         << scene << " " << renormSchemeName(scheme) << " x" << iterations
                         << (threaded ? " threaded" : " serial");
                     EXPECT_GT(differingVoxels(*ours, *phi), ours->activeVoxelCount() / 2);
+                }
+            }
+        }
+    }
+}
+
+TEST(NarrowBand, RenormalizeIsTheTrackersTrackBitForBit) {
+    // renormalize = LevelSetTracker::track (dilate, normalize, trim and prune) with the
+    // normalize done in place: the same active voxels, the same values, the same inactive
+    // values and leaves, for every scheme, 1 and 3 iterations, 1 and 2 threads. phi is
+    // stretched by 1.3 (every voxel moves) and shifted by 0.6 voxel (the interface moves
+    // towards one edge of the band: voxels enter on one side and are trimmed on the other).
+    for (const std::string scene : {"csg,voxels=40,noise=0.5,seed=3", "torus,voxels=48"}) {
+        openvdb::FloatGrid::Ptr phi = makeScene(scene);
+        resizeBand(*phi, 4);
+        const float shift = 0.6f * float(phi->voxelSize()[0]);
+        for (auto it = phi->beginValueOn(); it; ++it) it.setValue(*it * 1.3f + shift);
+        RenormScratch scratch;
+        for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+            for (int iterations : {1, 3}) {
+                for (bool threaded : {false, true}) {
+                    const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
+                    renormalize(*ours, iterations, threaded, scheme, &scratch);
+                    renormalizeByTracker(*tracker, iterations, threaded, scheme);
+                    const std::string what = scene + " " + renormSchemeName(scheme) + " x" +
+                                             std::to_string(iterations) +
+                                             (threaded ? " threaded" : " serial");
+                    EXPECT_TRUE(ours->tree().hasSameTopology(tracker->tree())) << what;
+                    EXPECT_EQ(ours->tree().leafCount(), tracker->tree().leafCount()) << what;
+                    EXPECT_EQ(differingVoxels(*ours, *tracker), 0u) << what;
+                    // inactive values too (the trim's +-background, the dilation's untouched)
+                    std::size_t inactiveDiffer = 0;
+                    openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tracker->tree());
+                    for (auto it = ours->tree().cbeginLeaf(); it; ++it) {
+                        for (auto v = it->cbeginValueOff(); v; ++v) {
+                            const float t = acc.getValue(v.getCoord());
+                            inactiveDiffer += std::memcmp(&t, &*v, sizeof t) != 0;
+                        }
+                    }
+                    EXPECT_EQ(inactiveDiffer, 0u) << what;
+                    // and the band did change: voxels entered and left
+                    EXPECT_FALSE(ours->tree().hasSameTopology(phi->tree())) << what;
                 }
             }
         }
