@@ -14,6 +14,10 @@
 
 #include "curvature/util/math.h"
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace curvflow::levelset {
 
 namespace {
@@ -241,6 +245,34 @@ TermsFn termsFunction() {
 TermsFn termsFunction() { return addTermsPlain; }
 #endif
 
+/// Bit z of `finite`, `inside`, `near`: whether |p| of the row's voxel z (p = row[z]) is
+/// finite, below `dxBound`, below `epsBound` (false for NaN: ordered comparisons).
+inline void rowBits(const float* row, float dxBound, float epsBound, unsigned& finite,
+                    unsigned& inside, unsigned& near) {
+#if defined(__SSE2__)
+    // Two four-float halves: clear the sign bits, compare, one bit per lane (movemask).
+    const __m128 absMask = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+    const __m128 lo = _mm_and_ps(_mm_loadu_ps(row), absMask);
+    const __m128 hi = _mm_and_ps(_mm_loadu_ps(row + 4), absMask);
+    const __m128 maxv = _mm_set1_ps(std::numeric_limits<float>::max());
+    const __m128 dxv = _mm_set1_ps(dxBound), epsv = _mm_set1_ps(epsBound);
+    auto bits = [](__m128 a, __m128 b) {
+        return unsigned(_mm_movemask_ps(a)) | (unsigned(_mm_movemask_ps(b)) << 4);
+    };
+    finite = bits(_mm_cmple_ps(lo, maxv), _mm_cmple_ps(hi, maxv));
+    inside = bits(_mm_cmplt_ps(lo, dxv), _mm_cmplt_ps(hi, dxv));
+    near = bits(_mm_cmplt_ps(lo, epsv), _mm_cmplt_ps(hi, epsv));
+#else
+    finite = inside = near = 0;
+    for (unsigned z = 0; z < 8; ++z) {
+        const float p = std::abs(row[z]);
+        finite |= unsigned(p <= std::numeric_limits<float>::max()) << z;
+        inside |= unsigned(p < dxBound) << z;
+        near |= unsigned(p < epsBound) << z;
+    }
+#endif
+}
+
 struct LeafSums {
     double area = 0, xdotn = 0, energy = 0, kappa = 0;
     std::size_t band = 0, interface = 0;
@@ -294,13 +326,8 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
                 const unsigned active =
                     unsigned(mask.template getWord<std::uint64_t>(row >> 3) >> (8 * (row & 7))) & 0xffu;
                 if (active == 0) continue;
-                unsigned finite = 0, inside = 0, near = 0;  // per z: finite, |p| < dx, < eps
-                for (unsigned z = 0; z < 8; ++z) {
-                    const float p = std::abs(data[8 * row + int(z)]);
-                    finite |= unsigned(p <= std::numeric_limits<float>::max()) << z;
-                    inside |= unsigned(p < dxBound) << z;
-                    near |= unsigned(p < epsBound) << z;
-                }
+                unsigned finite, inside, near;  // per z: finite, |p| < dx, |p| < eps
+                rowBits(data + 8 * row, dxBound, epsBound, finite, inside, near);
                 s.band += std::size_t(popcount64(active));
                 s.interface += std::size_t(popcount64(inside & active));
                 if ((finite & active) != active) s.finite = false;
