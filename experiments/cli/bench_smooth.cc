@@ -82,8 +82,10 @@ Row runOurs(const std::string& sceneSpec, const std::string& method, int iterati
             double dtFactor, int renorm, bool threaded, Curve* curve = nullptr,
             int renormEvery = levelset::EvolverParams{}.renormEvery,
             std::optional<levelset::RenormScheme> scheme = std::nullopt,  // the method's default
-            std::optional<int> normalEvery = std::nullopt) {  // the method's default
+            std::optional<int> normalEvery = std::nullopt,   // the method's default
+            std::optional<int> normalIterations = std::nullopt) {  // the default
     levelset::EvolverParams p;
+    if (normalIterations) p.normalIterations = *normalIterations;
     p.dtFactor = dtFactor;
     p.renormIterations = renorm;
     p.renormEvery = renormEvery;
@@ -383,6 +385,16 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     manifest.recordOptions(app);
     const bool threaded = global.effectiveThreads() > 1;
     const int kRenorm = levelset::EvolverParams{}.renormIterations;  // our default
+    // ITK's fourth-order filters step dt = 1/(2 dim) = dx^2/6 (LevelSetFunction's curvature
+    // bound; measured: simulated_time_voxels2 / iterations), our stableDt() at factor 1: the
+    // race runs ours at that factor, so both are at equal simulated time after each iteration.
+    constexpr double kItkDtFactor = 1.0;
+    // ITK's normal processing (Isotropic/AnisotropicFourthOrderLevelSetImageFilter): 25
+    // sub-steps of dt 0.5/dim = 1/6 voxel^2 (4.17 voxel^2 of diffusion) once per
+    // MaxRefitIteration = 100 iterations, or when the interface leaves the normals' band. Ours
+    // with the same schedule: 33 sub-steps of 1/8 (4.125 voxel^2), every 100th iteration or
+    // after a band rebuild.
+    constexpr int kItkNormalSubsteps = 33, kItkNormalEvery = 100;
     const double mu = levelset::EvolverParams{}.conductance;
     // ITK's flux stop is exp(-|dN/dx_i|^2 / K^2) per face with K = NormalProcessConductance +
     // 0.001; ours exp(-|grad N|^2 dx^2 / (2 mu^2)): K = sqrt(2) mu matches across a crease
@@ -420,13 +432,14 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
             std::cout << "  " << r.status << "\n";
         }
     };
-    // ITK iso and aniso on `spec`, compared with our rows `iso` / `aniso` (with curves).
-    auto raceItk = [&](const std::string& spec, const Row& iso, const Curve& isoCurve,
-                       const Row& aniso, const Curve& anisoCurve) {
+    // ITK iso and aniso on `spec`, compared with our runs of the same kind (with curves):
+    // [0] the method's defaults (ITK's rows are paired with it), [1] ITK's normal schedule.
+    using Ours = std::vector<std::pair<Row, Curve>>;
+    auto raceItk = [&](const std::string& spec, const Ours& iso, const Ours& aniso) {
         if (!haveItk) return;
         for (const char* filter : {"iso", "aniso"}) {
-            const Row& ours = std::string(filter) == "iso" ? iso : aniso;
-            const Curve& curve = std::string(filter) == "iso" ? isoCurve : anisoCurve;
+            const Ours& mine = std::string(filter) == "iso" ? iso : aniso;
+            const Row& ours = mine.front().first;
             const ItkRun r = runItk(itkExe, spec, filter, o.iterations, itkIterations,
                                     itkConductance, global.effectiveThreads(), itkDir);
             nlohmann::json j{{"scene", spec}, {"filter", filter}, {"command", r.command},
@@ -448,8 +461,26 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
             itkRuns.push_back(j);
             show(itkRow(r, spec, filter, o.iterations, ours));
             if (itkIterations > o.iterations) show(itkRow(r, spec, filter, itkIterations, ours));
-            equal.push_back(equalError(spec, filter, ours, curve, r));
+            for (const auto& [row, curve] : mine) equal.push_back(equalError(spec, filter, row, curve, r));
         }
+    };
+    // Our iso and aniso runs raced against ITK on `spec`, at ITK's dt (kItkDtFactor), so
+    // iteration k of both is the same simulated time: the defaults, then ITK's schedule.
+    auto oursForItk = [&](const std::string& spec, const char* method) {
+        Ours runs(2);
+        runs[0].first = runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded,
+                                &runs[0].second);
+        show(runs[0].first);
+        if (haveItk) {
+            runs[1].first = runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded,
+                                    &runs[1].second, levelset::EvolverParams{}.renormEvery,
+                                    std::nullopt, kItkNormalEvery, kItkNormalSubsteps);
+            runs[1].first.method += "/itk-schedule";
+            show(runs[1].first);
+        } else {
+            runs.pop_back();
+        }
+        return runs;
     };
 
     // 1. The anchor race: clean sphere of radius sphereVoxels/2, mean-curvature flow,
@@ -462,30 +493,22 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     show(ours3);
     const Row ours2 = runOurs(sphere, "mcf", o.iterations, 1.0, kRenorm, threaded);
     show(ours2);
-    Curve anchorIsoCurve, anchorAnisoCurve;
-    const Row oursIso = runOurs(sphere, "iso", o.iterations, 0.9, kRenorm, threaded, &anchorIsoCurve);
-    show(oursIso);
-    if (haveItk) {  // the anchor sphere's aniso row exists only to pair with ITK's
-        const Row oursAniso =
-            runOurs(sphere, "aniso", o.iterations, 0.9, kRenorm, threaded, &anchorAnisoCurve);
-        show(oursAniso);
-        raceItk(sphere, oursIso, anchorIsoCurve, oursAniso, anchorAnisoCurve);
+    const Ours anchorIso = oursForItk(sphere, "iso");
+    const Row oursIso = anchorIso.front().first;
+    if (haveItk) {  // the anchor sphere's aniso rows exist only to pair with ITK's
+        raceItk(sphere, anchorIso, oursForItk(sphere, "aniso"));
     }
 
-    // 2. Noisy sphere, torus, csg at equal simulated time (all three share dt = 0.9 dx^2/6).
+    // 2. Noisy sphere, torus, csg at equal simulated time: every row takes dt = dx^2/6 per
+    //    iteration, ITK's step (mcf's kappa-time and OpenVDB's meanCurvature's too).
     for (const char* name : {"sphere", "torus", "csg"}) {
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
-        Curve isoCurve, anisoCurve;
-        show(runOurs(spec.str(), "mcf", o.iterations, 0.9, kRenorm, threaded));
-        const Row iso = runOurs(spec.str(), "iso", o.iterations, 0.9, kRenorm, threaded, &isoCurve);
-        show(iso);
-        const Row aniso =
-            runOurs(spec.str(), "aniso", o.iterations, 0.9, kRenorm, threaded, &anisoCurve);
-        show(aniso);
-        Row v = runOpenVdb(spec.str(), int(std::lround(o.iterations * 0.9)));
-        show(v);
-        raceItk(spec.str(), iso, isoCurve, aniso, anisoCurve);
+        show(runOurs(spec.str(), "mcf", o.iterations, kItkDtFactor, kRenorm, threaded));
+        const Ours iso = oursForItk(spec.str(), "iso");
+        const Ours aniso = oursForItk(spec.str(), "aniso");
+        show(runOpenVdb(spec.str(), int(std::lround(o.iterations * kItkDtFactor))));
+        raceItk(spec.str(), iso, aniso);
     }
 
     // 3. Cost follows area: doubling the resolution (iso, noisy sphere).

@@ -203,7 +203,17 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
             EXPECT_LT(least, factor * err["0"].get<double>()) << run.dump();
         }
     }
-    EXPECT_EQ(m["results"]["itk_equal_error"].size(), 8u);
+    // each ITK run against our defaults and against ours on ITK's normal schedule, both at
+    // ITK's dt (dx^2/6): equal simulated time at every iteration
+    const auto& equal = m["results"]["itk_equal_error"];
+    ASSERT_EQ(equal.size(), 16u);
+    int schedule = 0;
+    for (const auto& e : equal) {
+        const std::string ours = e["our_method"].get<std::string>();
+        EXPECT_EQ(ours.rfind(e["itk_method"].get<std::string>().substr(4), 0), 0u) << e.dump();
+        schedule += ours.find("/itk-schedule") != std::string::npos;
+    }
+    EXPECT_EQ(schedule, 8);
     EXPECT_TRUE(fs::exists(dir / "with" / "itk.csv"));
 
     r = runCurvflow(common + (dir / "without").string() + " --no-itk");
