@@ -1069,6 +1069,7 @@ protected:
     /// In place, the voxels keep their leaf-buffer addresses: the flat band stays valid.
     void bandRebuilt(bool topologyChanged) override {
         if (topologyChanged) mBand.nb.clear();
+        mPhiLoaded = false;  // renormalised: the leaf buffers hold new values
     }
     bool renormalizesWhenEnergyRises() const override { return true; }
 
@@ -1080,7 +1081,10 @@ protected:
         // 1. Normals from phi on the inner band.
         const bool rebuilt = !mBand.matches(phi);
         if (rebuilt) mBand.build(phi, threaded);
-        mBand.load(threaded);
+        // The flat copy of phi is current unless the grid was renormalised (bandRebuilt) or
+        // this is the first step: the refit below writes both.
+        if (rebuilt || !mPhiLoaded) mBand.load(threaded);
+        mPhiLoaded = true;
         // With normalEvery K > 1 the normals are processed at every K-th iteration (and after
         // a band rebuild, or when this evolver's iterations were not consecutive); in between
         // phi is refit to the last target on the inner band selected then (ITK's schedule).
@@ -1180,6 +1184,7 @@ protected:
 private:
     bool mAnisotropic;
     bool mNearEdge = false;
+    bool mPhiLoaded = false;  ///< mBand.phi equals the grid's values (see advance)
     bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
     int mTargetIteration = -1;  ///< iteration whose normals mDivTarget and mG hold; -1: none
     int mLastIteration = -2;    ///< the iteration of the last advance()
