@@ -637,23 +637,29 @@ TEST(Evolver, NormalsProcessedEveryFourthIterationCostLittleAccuracy) {
 TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
     // The state of "iso"/"aniso" is phi alone, also between renormalisations: a new evolver
     // on a copy of the grid after iteration 4 (between the renormalisations after 3 and 6)
-    // continues bit for bit.
-    // With normalEvery = 2 the resume at iteration 4 falls on a processing iteration, as
-    // EvolverParams::normalEvery promises.
+    // or after iteration 6 (right after one) continues bit for bit. The second also checks
+    // that the uninterrupted evolver does not go on from a copy of phi it held before the
+    // renormalisation (the new evolver reads phi afresh).
+    // With normalEvery = 2 the resumes at iterations 4 and 6 fall on processing iterations,
+    // as EvolverParams::normalEvery promises.
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) for (int k : {1, 2}) {
-        EvolverParams p;
-        p.renormEvery = 3;
-        p.normalEvery = k;
-        auto full = makeEvolver(m, makeScene("torus,voxels=32,noise=0.4,seed=8"), p);
-        for (int i = 0; i < 4; ++i) full->step(full->dt());
-        auto resumed = makeEvolver(m, full->grid().deepCopy(), p);
-        resumed->resumeAt(full->iteration(), full->time());
-        for (int i = 0; i < 4; ++i) {
-            const StepStats a = full->step(full->dt()), b = resumed->step(resumed->dt());
-            EXPECT_EQ(a.energy, b.energy) << m << " iteration " << a.iteration;
-            EXPECT_EQ(a.renormSeconds > 0.0, b.renormSeconds > 0.0) << m;
+        for (int at : {4, 6}) {
+            EvolverParams p;
+            p.renormEvery = 3;
+            p.normalEvery = k;
+            auto full = makeEvolver(m, makeScene("torus,voxels=32,noise=0.4,seed=8"), p);
+            bool renormalisedLast = false;
+            for (int i = 0; i < at; ++i) renormalisedLast = full->step(full->dt()).renormSeconds > 0.0;
+            EXPECT_EQ(renormalisedLast, at == 6) << m;
+            auto resumed = makeEvolver(m, full->grid().deepCopy(), p);
+            resumed->resumeAt(full->iteration(), full->time());
+            for (int i = 0; i < 4; ++i) {
+                const StepStats a = full->step(full->dt()), b = resumed->step(resumed->dt());
+                EXPECT_EQ(a.energy, b.energy) << m << " iteration " << a.iteration << " resumed at " << at;
+                EXPECT_EQ(a.renormSeconds > 0.0, b.renormSeconds > 0.0) << m;
+            }
+            EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u) << m << " resumed at " << at;
         }
-        EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u) << m;
     }
 }
 
