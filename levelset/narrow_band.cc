@@ -299,7 +299,7 @@ void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
     using Gradient = openvdb::math::ISGradientNormSqrd<Scheme>;
     const float dt = dx * 0.3f;  // the tracker's dt for TVD_RK1
     const float invDx = 1.0f / dx;
-    const bool vectorized = cpuHasAvx2Fma();
+    [[maybe_unused]] const bool vectorized = cpuHasAvx2Fma();  // read on x86 only
     auto run = [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
         alignas(64) float pad[kPadDim * kPadDim * kPadDim];
