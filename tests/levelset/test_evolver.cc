@@ -531,6 +531,23 @@ TEST(NarrowBand, RenormalizeInPlaceKeepsTheVoxelsAndRestoresADistance) {
     EXPECT_FALSE(allFinite(*phi));
 }
 
+namespace {
+/// Every renormalisation case the bit-for-bit tests cover: each scheme, 1 and 3 iterations,
+/// serial and threaded; `body(scheme, iterations, threaded, label)`.
+template <class BodyT>
+void forEachRenormCase(const std::string& scene, const BodyT& body) {
+    for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+        for (int iterations : {1, 3}) {
+            for (bool threaded : {false, true}) {
+                body(scheme, iterations, threaded,
+                     scene + " " + renormSchemeName(scheme) + " x" + std::to_string(iterations) +
+                         (threaded ? " threaded" : " serial"));
+            }
+        }
+    }
+}
+}  // namespace
+
 TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
     // renormalizeInPlace reads the tracker's stencil from padded leaf copies instead of tree
     // accessors; the values must be exactly LevelSetTracker::normalize's (then the clamp), for
@@ -543,20 +560,15 @@ TEST(NarrowBand, RenormalizeInPlaceIsTheTrackersNormalizeBitForBit) {
         for (auto it = phi->beginValueOn(); it; ++it) it.setValue(*it * 1.3f);
         ASSERT_GT(phi->tree().activeTileCount() + phi->tree().leafCount(), 0u);
         RenormScratch scratch;
-        for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
-            for (int iterations : {1, 3}) {
-                for (bool threaded : {false, true}) {
-                    const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
-                    renormalizeInPlace(*ours, iterations, threaded, scheme, &scratch);
-                    renormalizeInPlaceByTracker(*tracker, iterations, threaded, scheme);
-                    EXPECT_TRUE(ours->tree().hasSameTopology(phi->tree()));
-                    EXPECT_EQ(differingVoxels(*ours, *tracker), 0u)
-                        << scene << " " << renormSchemeName(scheme) << " x" << iterations
-                        << (threaded ? " threaded" : " serial");
-                    EXPECT_GT(differingVoxels(*ours, *phi), ours->activeVoxelCount() / 2);
-                }
-            }
-        }
+        forEachRenormCase(scene, [&](RenormScheme scheme, int iterations, bool threaded,
+                                     const std::string& what) {
+            const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
+            renormalizeInPlace(*ours, iterations, threaded, scheme, &scratch);
+            renormalizeInPlaceByTracker(*tracker, iterations, threaded, scheme);
+            EXPECT_TRUE(ours->tree().hasSameTopology(phi->tree())) << what;
+            EXPECT_EQ(differingVoxels(*ours, *tracker), 0u) << what;
+            EXPECT_GT(differingVoxels(*ours, *phi), ours->activeVoxelCount() / 2) << what;
+        });
     }
 }
 
@@ -572,33 +584,27 @@ TEST(NarrowBand, RenormalizeIsTheTrackersTrackBitForBit) {
         const float shift = 0.6f * float(phi->voxelSize()[0]);
         for (auto it = phi->beginValueOn(); it; ++it) it.setValue(*it * 1.3f + shift);
         RenormScratch scratch;
-        for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
-            for (int iterations : {1, 3}) {
-                for (bool threaded : {false, true}) {
-                    const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
-                    renormalize(*ours, iterations, threaded, scheme, &scratch);
-                    renormalizeByTracker(*tracker, iterations, threaded, scheme);
-                    const std::string what = scene + " " + renormSchemeName(scheme) + " x" +
-                                             std::to_string(iterations) +
-                                             (threaded ? " threaded" : " serial");
-                    EXPECT_TRUE(ours->tree().hasSameTopology(tracker->tree())) << what;
-                    EXPECT_EQ(ours->tree().leafCount(), tracker->tree().leafCount()) << what;
-                    EXPECT_EQ(differingVoxels(*ours, *tracker), 0u) << what;
-                    // inactive values too (the trim's +-background, the dilation's untouched)
-                    std::size_t inactiveDiffer = 0;
-                    openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tracker->tree());
-                    for (auto it = ours->tree().cbeginLeaf(); it; ++it) {
-                        for (auto v = it->cbeginValueOff(); v; ++v) {
-                            const float t = acc.getValue(v.getCoord());
-                            inactiveDiffer += std::memcmp(&t, &*v, sizeof t) != 0;
-                        }
-                    }
-                    EXPECT_EQ(inactiveDiffer, 0u) << what;
-                    // and the band did change: voxels entered and left
-                    EXPECT_FALSE(ours->tree().hasSameTopology(phi->tree())) << what;
+        forEachRenormCase(scene, [&](RenormScheme scheme, int iterations, bool threaded,
+                                     const std::string& what) {
+            const auto ours = phi->deepCopy(), tracker = phi->deepCopy();
+            renormalize(*ours, iterations, threaded, scheme, &scratch);
+            renormalizeByTracker(*tracker, iterations, threaded, scheme);
+            EXPECT_TRUE(ours->tree().hasSameTopology(tracker->tree())) << what;
+            EXPECT_EQ(ours->tree().leafCount(), tracker->tree().leafCount()) << what;
+            EXPECT_EQ(differingVoxels(*ours, *tracker), 0u) << what;
+            // inactive values too (the trim's +-background, the dilation's untouched)
+            std::size_t inactiveDiffer = 0;
+            openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tracker->tree());
+            for (auto it = ours->tree().cbeginLeaf(); it; ++it) {
+                for (auto v = it->cbeginValueOff(); v; ++v) {
+                    const float t = acc.getValue(v.getCoord());
+                    inactiveDiffer += std::memcmp(&t, &*v, sizeof t) != 0;
                 }
             }
-        }
+            EXPECT_EQ(inactiveDiffer, 0u) << what;
+            // and the band did change: voxels entered and left
+            EXPECT_FALSE(ours->tree().hasSameTopology(phi->tree())) << what;
+        });
     }
 }
 
