@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <type_traits>
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define CF_PROBE_X86 1
@@ -134,12 +135,70 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     for (double& c : mCube) c = 0.0;  // the z-padding stays 0 for good
 }
 
+LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
+    using LeafT = openvdb::FloatTree::LeafNodeType;
+    static_assert(LeafT::LOG2DIM == 3, "LeafTable assumes 8^3 leaves");
+    const openvdb::FloatTree& tree = grid.tree();
+    const std::size_t leaves = tree.leafCount();
+    if (leaves == 0) return;
+    openvdb::Coord lo(std::numeric_limits<int>::max()), hi(std::numeric_limits<int>::min());
+    for (auto it = tree.cbeginLeaf(); it; ++it) {
+        lo.minComponent(it->origin());
+        hi.maxComponent(it->origin());
+    }
+    std::size_t cells = 1;
+    for (int a = 0; a < 3; ++a) {
+        const std::int64_t n = ((std::int64_t(hi[a]) - lo[a]) >> 3) + 1;
+        if (n > std::int64_t(kMaxCells)) return;
+        mDim[a] = unsigned(n);
+        cells *= std::size_t(n);
+        if (cells > kMaxCells) break;
+    }
+    if (cells > kMaxCells || cells > kMinFill * leaves) {
+        mDim[0] = mDim[1] = mDim[2] = 0;
+        return;
+    }
+    mLo = lo;
+    mEntries.resize(cells);
+    using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
+    for (auto it = tree.cbeginLeaf(); it; ++it) {
+        const MaskT& mask = it->getValueMask();
+        Entry e;
+        e.data = it->buffer().data();  // (loads a delayed-loading buffer now, once)
+        if (!mask.isOn()) {
+            // the mask's words as bytes: byte (8 x + y) holds the z-bits of leaf row (x, y)
+            e.activeBytes = reinterpret_cast<const std::uint8_t*>(
+                &const_cast<MaskT&>(mask).template getWord<std::uint64_t>(0));
+        }
+        mEntries[std::size_t(find(it->origin()) - mEntries.data())] = e;
+    }
+}
+
+template <int S>
+void ProbeT<S>::setLeafTable(const LeafTable* table) {
+    CF_CHECK(ConfigError, table == nullptr || &table->grid() == mGrid,
+             "probe: the leaf table is of another grid");
+    mLeafTable = table && !table->empty() ? table : nullptr;
+    for (LeafSlot& slot : mLeafSlots) slot.valid = false;
+    mCachedLo = openvdb::Coord(std::numeric_limits<int>::max());
+}
+
 template <int S>
 void ProbeT<S>::fillSlot(LeafSlot& slot, const openvdb::Coord& origin) {
     using LeafT = openvdb::FloatTree::LeafNodeType;
     static_assert(LeafT::LOG2DIM == 3, "leafSlot assumes 8^3 leaves");
     slot.valid = true;
     slot.origin = origin;
+    if (mLeafTable) {
+        if (const LeafTable::Entry* e = mLeafTable->find(origin); e && e->data) {
+            // a leaf whose voxels are all active reads like an active tile's mask
+            slot.data = e->data;
+            slot.activeBytes = e->activeBytes;
+            slot.dense = e->activeBytes == nullptr;
+            slot.tileActive = 0xFF;
+            return;
+        }
+    }
     if (const LeafT* leaf = mAccessor.probeConstLeaf(origin)) {
         using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
         const MaskT& mask = leaf->getValueMask();
@@ -160,9 +219,10 @@ void ProbeT<S>::fillSlot(LeafSlot& slot, const openvdb::Coord& origin) {
 }
 
 template <int S>
-template <int NZ>
-bool ProbeT<S>::fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
-                          bool checkMasks) {
+template <int NZ, class CopyRow>
+__attribute__((always_inline)) inline bool ProbeT<S>::fetchRows(
+    const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2], bool checkMasks,
+    CopyRow copyRow) {
     const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;  // z0 + NZ <= 8
     constexpr unsigned kBitsA = (1u << NZ) - 1u, kBitsB = (1u << (S - NZ)) - 1u;
     bool allActive = true;
@@ -173,25 +233,75 @@ bool ProbeT<S>::fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slot
             const unsigned row = static_cast<unsigned>((lx << 3) | ly);  // leaf row (lx, ly)
             double* dst = mCube + (x * S + y) * kRow;
             const LeafSlot& a = *slots[ix][iy][0];
-            const float* pa = (a.data ? a.data + (row << 3) : a.tileRow) + z0;
-            for (int z = 0; z < NZ; ++z) dst[z] = pa[z];
+            const float* ra = a.data ? a.data + (row << 3) : a.tileRow;
             if constexpr (NZ < S) {
                 const LeafSlot& b = *slots[ix][iy][1];
-                const float* pb = b.data ? b.data + (row << 3) : b.tileRow;
-                for (int z = 0; z < S - NZ; ++z) dst[NZ + z] = pb[z];
+                copyRow(dst, ra, b.data ? b.data + (row << 3) : b.tileRow, z0);
                 if (checkMasks) {
                     const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
                     const unsigned mb = b.activeBytes ? b.activeBytes[row] : b.tileActive;
                     allActive &= ((ma >> z0) & kBitsA) == kBitsA && (mb & kBitsB) == kBitsB;
                 }
-            } else if (checkMasks) {
-                const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
-                allActive &= ((ma >> z0) & kBitsA) == kBitsA;
+            } else {
+                copyRow(dst, ra, ra, z0);
+                if (checkMasks) {
+                    const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
+                    allActive &= ((ma >> z0) & kBitsA) == kBitsA;
+                }
             }
         }
     }
     return allActive;
 }
+
+#if CF_PROBE_X86
+template <int S>
+template <int NZ>
+__attribute__((target("avx2"), flatten)) bool ProbeT<S>::fetchRowsAvx2(
+    const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2], bool checkMasks) {
+    static_assert(kRow == 4 || kRow == 8, "AVX2 rows are 4 or 8 doubles");
+    // A z-row of a leaf (or a tile's row) holds 8 floats, so every load below stays in it.
+    // Lanes at or beyond S come out 0 (the cube's z-padding).
+    auto copyRow = [](double* dst, const float* ra, const float* rb, int z0)
+                       __attribute__((target("avx2"))) {
+        if constexpr (kRow == 4) {
+            __m128 v;
+            if constexpr (NZ == S) {
+                v = _mm_loadu_ps(ra + z0);  // z0 + 4 <= 8
+            } else {  // z0 = 8 - NZ: ra[z0, 8) to lanes [0, NZ), rb[0, 4 - NZ) to [NZ, 4)
+                v = _mm_or_ps(
+                    _mm_castsi128_ps(_mm_srli_si128(_mm_castps_si128(_mm_loadu_ps(ra + 4)),
+                                                    4 * (4 - NZ))),
+                    _mm_castsi128_ps(_mm_slli_si128(_mm_castps_si128(_mm_loadu_ps(rb)), 4 * NZ)));
+            }
+            _mm256_store_pd(dst, _mm256_cvtps_pd(v));
+        } else {
+            const __m256i inS = _mm256_cmpgt_epi32(_mm256_set1_epi32(S),
+                                                   _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+            __m256 v;
+            if constexpr (NZ == S) {
+                v = _mm256_maskload_ps(ra + z0, inS);  // lanes [0, S): z0 + S <= 8
+            } else {  // z0 = 8 - NZ: lane l < NZ takes ra[z0 + l], lane l >= NZ rb[l - NZ]
+                constexpr int z = 8 - NZ;
+                const __m256i fromA = _mm256_setr_epi32(z & 7, (z + 1) & 7, (z + 2) & 7,
+                                                        (z + 3) & 7, (z + 4) & 7, (z + 5) & 7,
+                                                        (z + 6) & 7, (z + 7) & 7);
+                const __m256i fromB = _mm256_setr_epi32(-NZ & 7, (1 - NZ) & 7, (2 - NZ) & 7,
+                                                        (3 - NZ) & 7, (4 - NZ) & 7, (5 - NZ) & 7,
+                                                        (6 - NZ) & 7, (7 - NZ) & 7);
+                const __m256 inA = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+                    _mm256_set1_epi32(NZ), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
+                v = _mm256_blendv_ps(_mm256_permutevar8x32_ps(_mm256_loadu_ps(rb), fromB),
+                                     _mm256_permutevar8x32_ps(_mm256_loadu_ps(ra), fromA), inA);
+                v = _mm256_and_ps(v, _mm256_castsi256_ps(inS));
+            }
+            _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
+            _mm256_store_pd(dst + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
+        }
+    };
+    return fetchRows<NZ>(lo, slots, checkMasks, copyRow);
+}
+#endif
 
 template <int S>
 void ProbeT<S>::fetch(const openvdb::Coord& lo) {
@@ -218,15 +328,29 @@ void ProbeT<S>::fetch(const openvdb::Coord& lo) {
     const int nz = std::min(S, kDim - (lo[2] & (kDim - 1)));  // z-run in the first leaf
     bool allActive = true;
     // NZ a template argument: fixed-length row copies, one branch per fetch, not per row
+    auto rows = [&](auto nzConstant) {
+        constexpr int NZ = decltype(nzConstant)::value;
+#if CF_PROBE_X86
+        if constexpr (kRow % 4 == 0) {
+            if (mVectorized) return fetchRowsAvx2<NZ>(lo, slots, !dense);
+        }
+#endif
+        return fetchRows<NZ>(lo, slots, !dense, [](double* dst, const float* ra,
+                                                   const float* rb, int z0) {
+            for (int z = 0; z < NZ; ++z) dst[z] = ra[z0 + z];
+            for (int z = 0; z < S - NZ; ++z) dst[NZ + z] = rb[z];
+        });
+    };
+    using std::integral_constant;
     switch (nz) {
-        case 1: allActive = fetchRows<1>(lo, slots, !dense); break;
-        case 2: allActive = fetchRows<(S >= 2 ? 2 : 1)>(lo, slots, !dense); break;
-        case 3: allActive = fetchRows<(S >= 3 ? 3 : 1)>(lo, slots, !dense); break;
-        case 4: allActive = fetchRows<(S >= 4 ? 4 : 1)>(lo, slots, !dense); break;
-        case 5: allActive = fetchRows<(S >= 5 ? 5 : 1)>(lo, slots, !dense); break;
-        case 6: allActive = fetchRows<(S >= 6 ? 6 : 1)>(lo, slots, !dense); break;
-        case 7: allActive = fetchRows<(S >= 7 ? 7 : 1)>(lo, slots, !dense); break;
-        default: allActive = fetchRows<(S >= 8 ? 8 : 1)>(lo, slots, !dense); break;
+        case 1: allActive = rows(integral_constant<int, 1>()); break;
+        case 2: allActive = rows(integral_constant<int, (S >= 2 ? 2 : 1)>()); break;
+        case 3: allActive = rows(integral_constant<int, (S >= 3 ? 3 : 1)>()); break;
+        case 4: allActive = rows(integral_constant<int, (S >= 4 ? 4 : 1)>()); break;
+        case 5: allActive = rows(integral_constant<int, (S >= 5 ? 5 : 1)>()); break;
+        case 6: allActive = rows(integral_constant<int, (S >= 6 ? 6 : 1)>()); break;
+        case 7: allActive = rows(integral_constant<int, (S >= 7 ? 7 : 1)>()); break;
+        default: allActive = rows(integral_constant<int, (S >= 8 ? 8 : 1)>()); break;
     }
     mCubeAllActive = allActive;
     mCubeRangeValid = false;

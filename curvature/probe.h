@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <limits>
 #include <variant>
+#include <vector>
 
 #include "curvature/kernel.h"
 
@@ -39,6 +40,43 @@ struct Sample {
     Eigen::Vector3d gradient = Eigen::Vector3d::Zero();
     Eigen::Matrix3d hessian = Eigen::Matrix3d::Zero();
     std::uint32_t flags = kProbeOk;
+};
+
+/// @brief A grid's leaves in a flat array over their bounding box, so that a probe finds the
+/// leaf holding a voxel by an index computation and one load instead of a tree walk (the walk
+/// was 40 % of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
+/// Immutable once built: build one per grid and share it among every probe of that grid
+/// (ProbeT::setLeafTable; measureTable does). The grid must outlive it and not change.
+/// No table is kept (empty()) when the box would have more than kMaxCells leaf cells, or
+/// fewer than one in kMinFill of them hold a leaf (sparse narrow bands of large scenes):
+/// probes then walk the tree as without one.
+class LeafTable {
+public:
+    /// A leaf's buffer and value mask (nullptr: every voxel active).
+    struct Entry {
+        const float* data = nullptr;  ///< nullptr: no leaf at this cell (tile or background)
+        const std::uint8_t* activeBytes = nullptr;
+    };
+    static constexpr std::size_t kMaxCells = std::size_t(1) << 20;  ///< 16 MiB of entries
+    static constexpr std::size_t kMinFill = 64;
+
+    explicit LeafTable(const openvdb::FloatGrid& grid);
+    const openvdb::FloatGrid& grid() const { return *mGrid; }
+    bool empty() const { return mEntries.empty(); }
+    /// @brief The entry of the leaf whose origin is `origin` (leaf-aligned), or nullptr when
+    /// the table has no such cell (outside the box, or no table).
+    const Entry* find(const openvdb::Coord& origin) const {
+        const unsigned i = unsigned(origin[0] - mLo[0]) >> 3, j = unsigned(origin[1] - mLo[1]) >> 3,
+                       k = unsigned(origin[2] - mLo[2]) >> 3;
+        if (i >= mDim[0] || j >= mDim[1] || k >= mDim[2]) return nullptr;
+        return &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
+    }
+
+private:
+    const openvdb::FloatGrid* mGrid;
+    openvdb::Coord mLo{0};
+    unsigned mDim[3] = {0, 0, 0};
+    std::vector<Entry> mEntries;
 };
 
 /// @brief Probe of fixed support S (template so every loop has a fixed length).
@@ -84,6 +122,10 @@ public:
     }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
     std::uint64_t fetchCount() const { return mFetches; }
+    /// @brief Find leaves in `table` (built from this probe's grid; nullptr: walk the tree).
+    /// The samples are the same bit for bit either way, only faster. @throw ConfigError when
+    /// the table is of another grid
+    void setLeafTable(const LeafTable* table);
     /// @brief Use the AVX2 + FMA contraction (default: when the CPU has both). The two paths
     /// agree to round-off (a test holds them to 1e-12 relative); off gives the portable
     /// scalar loops, e.g. for an A/B benchmark. Has no effect where the CPU lacks AVX2.
@@ -138,12 +180,18 @@ private:
     void fillSlot(LeafSlot& slot, const openvdb::Coord& origin);
     LeafSlot mLeafSlots[8];
     /// Copy the footprint's S x S z-rows, NZ of each from the first leaf along z and S - NZ
-    /// from the next; @return whether every voxel copied is active.
-    template <int NZ>
+    /// from the next, each by copyRow(dst, rowA, rowB, z0) (the rows' leaf z-runs and the
+    /// first z in rowA); @return whether every voxel copied is active.
+    template <int NZ, class CopyRow>
     bool fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
-                   bool checkMasks);
+                   bool checkMasks, CopyRow copyRow);
+    /// fetchRows with each row converted to doubles by AVX2 (the same values).
+    template <int NZ>
+    bool fetchRowsAvx2(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
+                       bool checkMasks);
 
     const openvdb::FloatGrid* mGrid = nullptr;
+    const LeafTable* mLeafTable = nullptr;
     FilterSet mFilters;
     openvdb::FloatGrid::ConstAccessor mAccessor;
     WeightTable mTable[3];                      // value, d1, d2
@@ -178,6 +226,10 @@ public:
     }
     int support() const;
     int radius() const { return support() / 2; }
+    /// @brief ProbeT::setLeafTable.
+    void setLeafTable(const LeafTable* table) {
+        visit([&](auto& p) { p.setLeafTable(table); });
+    }
 
 private:
     std::variant<ProbeT<2>, ProbeT<4>, ProbeT<6>, ProbeT<8>> mProbe;

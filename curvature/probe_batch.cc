@@ -232,9 +232,11 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
     }
     const Need need = set.maxNeed();
     const std::size_t columns = static_cast<std::size_t>(tableColumns(set));
+    const LeafTable leaves(grid);  // once, shared by the tasks' probes
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, grain),
                       [&](const tbb::blocked_range<std::size_t>& r) {
         Probe probe(grid, filters);
+        probe.setLeafTable(&leaves);
         probe.visit([&](auto& p) {
             p.setGradientThreshold(options.gradientThreshold);
             // Probes in groups of kGroup, then their evaluations back to back: each

@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
+#include <memory>
 #include <sstream>
 
 #include "curvature/util/error.h"
@@ -86,12 +87,15 @@ struct Setup {
     double distanceFactor = 0.0;  ///< > 0: sphere tracing, lattice steps per world unit of |f|
     bool skipCells = false;       ///< volume: skipTransparentCells applies (opacity over Value)
     bool inactiveSigns = false;   ///< surface: skipInactiveCells applies
+    /// the grid's leaves for every tile's probe (built once; empty for sparse boxes)
+    std::shared_ptr<const curvature::LeafTable> leaves;
 };
 
 Setup makeSetup(const openvdb::FloatGrid& grid, const RenderSettings& settings) {
     Setup u;
     u.grid = &grid;
     u.s = settings;
+    u.leaves = std::make_shared<const curvature::LeafTable>(grid);
     const RenderSettings& s = u.s;
     CF_CHECK(ConfigError, std::isfinite(s.stepVoxels) && s.stepVoxels > 0.0,
              "render step must be positive (voxels), got ", s.stepVoxels);
@@ -556,6 +560,7 @@ private:
 /// Render the pixels of one tile (x0..x1, y0..y1) into `image`.
 void renderTile(const Setup& u, int x0, int y0, int x1, int y1, Image& image, Counters& c) {
     curvature::Probe probe(*u.grid, u.s.filters);
+    probe.setLeafTable(u.leaves.get());
     probe.visit([&](auto& p) {
         p.setGradientThreshold(u.s.gradientThreshold);
         Marcher<std::decay_t<decltype(p)>> marcher(u, p, nullptr);
@@ -635,6 +640,7 @@ std::vector<TraceSample> tracePixel(const openvdb::FloatGrid& grid, const Render
     std::vector<float> px(u.channels.size(), 0.0f);
     Counters c;
     curvature::Probe probe(grid, u.s.filters);
+    probe.setLeafTable(u.leaves.get());
     probe.visit([&](auto& p) {
         p.setGradientThreshold(u.s.gradientThreshold);
         Marcher<std::decay_t<decltype(p)>> marcher(u, p, &trace);

@@ -512,17 +512,32 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
         Eigen::Vector3d(1 / 0.1, 1 / 0.12, 1 / 0.15).asDiagonal();  // d(index)/d(world)
     std::mt19937 rng(5);
     std::uniform_real_distribution<double> u(-10.0, 18.0);
+    const LeafTable table(*grid);
+    ASSERT_FALSE(table.empty());
     for (const char* spec : {"bspline3", "catmull-rom", "c4hexic", "moller8"}) {
         SCOPED_TRACE(spec);
         const FilterSet fs = FilterSet::fromSpec(spec);
         Probe probe(*grid, fs);
-        for (bool vectorized : {false, true}) {
+        for (int mode = 0; mode < 4; ++mode) {
+            // scalar / AVX2 fetch and contraction, leaves found by the tree / the leaf table
+            const bool vectorized = mode & 1, withTable = mode & 2;
+            SCOPED_TRACE(testing::Message() << "vectorized " << vectorized << " table " << withTable);
             probe.visit([&](auto& p) { p.setVectorized(vectorized); });
+            probe.setLeafTable(withTable ? &table : nullptr);
+            Probe plain(*grid, fs);  // no table
+            plain.visit([&](auto& p) { p.setVectorized(vectorized); });
             int mixed = 0;
             for (int i = 0; i < 600; ++i) {
                 const Eigen::Vector3d xi(u(rng), u(rng), 0.5 * u(rng) - 4.0);
                 const NaiveSample ref = naiveProbe(*grid, fs, xi);
                 const Sample s = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Hessian); });
+                if (withTable) {  // the table changes how leaves are found, not one bit
+                    const Sample t = plain.visit([&](auto& p) { return p.atIndex(xi, Need::Hessian); });
+                    EXPECT_EQ(s.value, t.value);
+                    EXPECT_EQ(s.gradient, t.gradient);
+                    EXPECT_EQ(s.hessian, t.hessian);
+                    EXPECT_EQ(s.flags, t.flags);
+                }
                 const Sample v = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Value); });
                 const Sample g = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Gradient); });
                 const double tol = 1e-12 * 64;  // |f| <= 2, weights O(1): round-off only
@@ -549,6 +564,64 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
             EXPECT_LT(mixed, 600 - 30);
         }
     }
+}
+
+/// The leaf table holds every leaf's buffer and mask at its cell and nothing elsewhere; it is
+/// not built for a sparse box; a probe refuses a table of another grid.
+TEST(Probe, LeafTableHoldsTheLeavesOfItsGrid) {
+    const openvdb::FloatGrid::Ptr grid = mixedContentGrid();
+    const LeafTable table(*grid);
+    ASSERT_FALSE(table.empty());
+    std::size_t leaves = 0, dense = 0;
+    for (auto it = grid->tree().cbeginLeaf(); it; ++it) {
+        const LeafTable::Entry* e = table.find(it->origin());
+        ASSERT_NE(e, nullptr);
+        EXPECT_EQ(e->data, it->buffer().data());
+        if (it->getValueMask().isOn()) {
+            EXPECT_EQ(e->activeBytes, nullptr);
+            ++dense;
+        } else {
+            ASSERT_NE(e->activeBytes, nullptr);
+            for (int x = 0; x < 8; ++x) {
+                for (int y = 0; y < 8; ++y) {
+                    for (int z = 0; z < 8; ++z) {
+                        EXPECT_EQ(((e->activeBytes[8 * x + y] >> z) & 1) != 0,
+                                  it->isValueOn(openvdb::Coord(x, y, z) + it->origin()));
+                    }
+                }
+            }
+        }
+        ++leaves;
+    }
+    EXPECT_GT(dense, 0u);
+    EXPECT_LT(dense, leaves);
+    // cells without a leaf (tiles, background) have no data; cells outside the box no entry
+    const openvdb::CoordBBox box = grid->evalActiveVoxelBoundingBox();
+    std::size_t empty = 0;
+    for (int x = box.min()[0] & ~7; x <= box.max()[0]; x += 8) {
+        for (int y = box.min()[1] & ~7; y <= box.max()[1]; y += 8) {
+            for (int z = box.min()[2] & ~7; z <= box.max()[2]; z += 8) {
+                const openvdb::Coord o(x, y, z);
+                const LeafTable::Entry* e = table.find(o);
+                if (grid->tree().probeConstLeaf(o) == nullptr && e != nullptr) {
+                    EXPECT_EQ(e->data, nullptr) << o;
+                    ++empty;
+                }
+            }
+        }
+    }
+    EXPECT_GT(empty, 0u);
+    EXPECT_EQ(table.find(openvdb::Coord(1 << 20)), nullptr);
+
+    // two leaves 8000 voxels apart: a box of 10^3 x 1 x 1 cells for 2 leaves is too sparse
+    openvdb::FloatGrid sparse(0.f);
+    sparse.tree().setValue(openvdb::Coord(0), 1.f);
+    sparse.tree().setValue(openvdb::Coord(8000, 0, 0), 1.f);
+    EXPECT_TRUE(LeafTable(sparse).empty());
+
+    Probe probe(*grid, FilterSet::fromSpec("bspline3"));
+    const LeafTable other(sparse);
+    EXPECT_THROW(probe.setLeafTable(&other), ConfigError);
 }
 
 /// The AVX2 contraction is the scalar one up to round-off, on an anisotropic rotated grid.
