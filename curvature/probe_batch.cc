@@ -169,9 +169,9 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
         farIn[ci] = far;
     });
     const bool anyFar = std::find(farIn.begin(), farIn.end(), 1) != farIn.end();
-    // LSD radix sort on the key half, 11-bit digits; stable (equal keys keep their order):
+    // LSD radix sort on the key half, 8-bit digits; stable (equal keys keep their order):
     // chunk c's share of bucket d goes after chunks 0 .. c-1's.
-    constexpr int kDigit = 11;
+    constexpr int kDigit = 8;
     constexpr std::size_t kBuckets = std::size_t(1) << kDigit;
     const int keyBits = anyFar ? 31 : 3 * bits;
     std::vector<std::size_t> hist(nChunks * kBuckets);
