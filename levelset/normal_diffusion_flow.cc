@@ -283,6 +283,7 @@ struct InnerBand {
 struct InnerRows {
     BigVector<std::uint8_t> lanes;  ///< bit z: lane z is an inner voxel
     BigVector<std::int32_t> first;  ///< inner index of the row's first inner voxel
+    BigVector<std::int32_t> slot;   ///< per inner voxel: its place in row layout, 8 row + z
     /// rows holding the -x, +x, -y, +y neighbours (same lanes) and the -z, +z rows (the
     /// rows continuing this one into the leaves below and above in z)
     std::array<BigVector<std::int32_t>, 6> nb;
@@ -295,6 +296,7 @@ struct InnerRows {
     void build(const FlatBand& band, const InnerBand& inner, bool threaded) {
         lanes.assign(1, 0);
         first.assign(1, 0);
+        slot.resize(inner.size());
         if (rowOfKey.size() != band.leafFace.size() * 64) rowOfKey.assign(band.leafFace.size() * 64, 0);
         std::uint32_t lastKey = ~0u;
         for (std::size_t k = 0; k < inner.size(); ++k) {
@@ -307,6 +309,7 @@ struct InnerRows {
                 lastKey = key;
             }
             lanes.back() = std::uint8_t(lanes.back() | (1u << (s & 7)));
+            slot[k] = std::int32_t(8 * (lanes.size() - 1) + (s & 7));
         }
         for (auto& face : nb) face.assign(lanes.size(), 0);
         // Keys of rows: leaf n, x, y. Neighbours within the leaf, else in the face leaf.
@@ -347,22 +350,27 @@ struct NormalField {
     const BigVector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
 };
 
-/// FlatBand::gradient (index units) of every inner voxel, one array per axis: kept by "aniso"
-/// for compactCurvature4, which reads each voxel's gradient seven times.
-struct GradientField {
-    BigVector<double> x, y, z;
+
+/// Where computeNormals also puts each inner voxel's gradient (as floats) and phi, in row
+/// layout (InnerRows::slot): compactCurvature's row kernel reads them there.
+struct RowCopy {
+    const std::int32_t* slot;
+    NormalField* grad;
+    float* phi;
 };
 
 /// computeNormals for the inner voxels [b, e), one at a time.
 void computeNormalsScalar(const FlatBand& band, const InnerBand& inner, double invDx,
-                          NormalField& normals, float* normGrad, GradientField* grad,
+                          NormalField& normals, float* normGrad, const RowCopy* rc,
                           std::size_t b, std::size_t e) {
     for (std::size_t k = b; k < e; ++k) {
         const openvdb::Vec3d g = band.gradient(inner.full[k]);
-        if (grad) {
-            grad->x[k] = g[0];
-            grad->y[k] = g[1];
-            grad->z[k] = g[2];
+        if (rc) {
+            const std::size_t s = std::size_t(rc->slot[k]);
+            rc->grad->x[s] = float(g[0]);
+            rc->grad->y[s] = float(g[1]);
+            rc->grad->z[s] = float(g[2]);
+            rc->phi[s] = band.phi[std::size_t(inner.full[k])];
         }
         const double len = g.length();
         const bool ok = len > 0.0 && std::isfinite(len);
@@ -401,7 +409,7 @@ __attribute__((target("avx2"))) inline __m256d length4(const __m256d (&g)[3]) {
 __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
                                                         const InnerBand& inner, double invDx,
                                                         NormalField& normals, float* normGrad,
-                                                        GradientField* grad, std::size_t b,
+                                                        const RowCopy* rc, std::size_t b,
                                                         std::size_t e) {
     const __m256d zero = _mm256_setzero_pd(), inf = _mm256_set1_pd(HUGE_VAL),
                   scale = _mm256_set1_pd(invDx);
@@ -411,10 +419,15 @@ __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
                                      inner.full[k + 3]};
         __m256d g[3];
         gradient4(band, idx, g);
-        if (grad) {
-            _mm256_storeu_pd(grad->x.data() + k, g[0]);
-            _mm256_storeu_pd(grad->y.data() + k, g[1]);
-            _mm256_storeu_pd(grad->z.data() + k, g[2]);
+        if (rc) {
+            alignas(16) float gf[3][4];
+            for (int a = 0; a < 3; ++a) _mm_store_ps(gf[a], _mm256_cvtpd_ps(g[a]));
+            float* to[3] = {rc->grad->x.data(), rc->grad->y.data(), rc->grad->z.data()};
+            for (int l = 0; l < 4; ++l) {
+                const std::size_t s = std::size_t(rc->slot[k + std::size_t(l)]);
+                for (int a = 0; a < 3; ++a) to[a][s] = gf[a][l];
+                rc->phi[s] = band.phi[std::size_t(idx[l])];
+            }
         }
         const __m256d len = length4(g);
         const __m256d ok = _mm256_and_pd(_mm256_cmp_pd(len, zero, _CMP_GT_OQ),
@@ -429,28 +442,23 @@ __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
 #endif
 
 /// N0 = grad phi / |grad phi|, and |grad phi| (world units), on the inner band.
-/// `grad` (if not null) gets the gradients too.
+/// `rc` (if not null) gets the gradients and phi in row layout too.
 void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, bool threaded,
                     bool vectorized, NormalField& normals, BigVector<float>& normGrad,
-                    GradientField* grad = nullptr) {
+                    const RowCopy* rc = nullptr) {
     normals.resize(inner.size());
     normGrad.resize(inner.size());
-    if (grad) {
-        grad->x.resize(inner.size());
-        grad->y.resize(inner.size());
-        grad->z.resize(inner.size());
-    }
     const double invDx = 1.0 / dx;
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
 #if CURVFLOW_X86
         if (vectorized) {
             const std::size_t e4 = b + (e - b) / 4 * 4;
-            computeNormalsAvx2(band, inner, invDx, normals, normGrad.data(), grad, b, e4);
+            computeNormalsAvx2(band, inner, invDx, normals, normGrad.data(), rc, b, e4);
             b = e4;  // the last voxels one at a time
         }
 #endif
         (void)vectorized;
-        computeNormalsScalar(band, inner, invDx, normals, normGrad.data(), grad, b, e);
+        computeNormalsScalar(band, inner, invDx, normals, normGrad.data(), rc, b, e);
     });
 }
 
@@ -892,103 +900,138 @@ void divergence(const InnerBand& inner, const NormalField& normals, double dx, b
     });
 }
 
-/// compactCurvature's kappa (index units, before the 1/dx) at FlatBand voxel i.
-double compactCurvatureAt(const FlatBand& band, std::int32_t i) {
+/// The gradient FlatBand::gradient computes at voxel i, rounded to floats.
+inline void gradientF(const FlatBand& band, std::int32_t i, float (&g)[3]) {
+    const openvdb::Vec3d gd = band.gradient(i);
+    for (int a = 0; a < 3; ++a) g[a] = float(gd[a]);
+}
+
+/// One face of compactCurvature: d / sqrt(d^2 + t1^2 + t2^2) (0 where that is 0), with d the
+/// difference of phi across the face and t1, t2 the means of the other two gradient
+/// components at its two voxels, in this order of operations.
+inline float compactFace(float d, float t1, float t2) {
+    const float len2 = (d * d + t1 * t1) + t2 * t2;
+    return len2 > 0.f ? d / std::sqrt(len2) : 0.f;
+}
+
+/// compactCurvature's kappa (index units, before the 1/dx) at FlatBand voxel i, in floats.
+float compactCurvatureAt(const FlatBand& band, std::int32_t i) {
     const Neighbours& v = band.nb[std::size_t(i)];
-    const openvdb::Vec3d gi = band.gradient(i);
-    const double gl = gi.length();
-    double sum = 0.0;
+    float gi[3];
+    gradientF(band, i, gi);
+    const float gl = std::sqrt((gi[0] * gi[0] + gi[1] * gi[1]) + gi[2] * gi[2]);
+    const float inv = gl > 0.f ? 1.f / gl : 0.f;
+    const float pi = band.phi[std::size_t(i)];
+    float sum = 0.f;
     for (int a = 0; a < 3; ++a) {
-        const double central = gl > 0.0 ? gi[a] / gl : 0.0;
-        double face[2];
+        const int c1 = a == 0 ? 1 : 0, c2 = a == 2 ? 1 : 2;  // the other two axes, ascending
+        float face[2];
         for (int s = 0; s < 2; ++s) {
             const std::int32_t j = v[std::size_t(2 * a + s)];
-            if (j == i) {
-                face[s] = central;
+            if (j == i) {  // no voxel across this face: the central normal
+                face[s] = gi[a] * inv;
                 continue;
             }
-            const openvdb::Vec3d gj = band.gradient(j);
-            const double d = s ? double(band.phi[std::size_t(j)]) - band.phi[std::size_t(i)]
-                               : double(band.phi[std::size_t(i)]) - band.phi[std::size_t(j)];
-            double len2 = d * d;
-            for (int c = 0; c < 3; ++c) {
-                if (c == a) continue;
-                const double t = 0.5 * (gi[c] + gj[c]);
-                len2 += t * t;
-            }
-            face[s] = len2 > 0.0 ? d / std::sqrt(len2) : 0.0;
+            float gj[3];
+            gradientF(band, j, gj);
+            const float pj = band.phi[std::size_t(j)];
+            face[s] = compactFace(s ? pj - pi : pi - pj, 0.5f * (gi[c1] + gj[c1]),
+                                  0.5f * (gi[c2] + gj[c2]));
         }
         sum += face[1] - face[0];
     }
     return sum;
 }
 
-#if CURVFLOW_X86
-/// compactCurvatureAt for four voxels idx[0..3]: the phi values voxel by voxel, the square
-/// roots and divisions in AVX2 vectors of doubles. The same double operations in the same
-/// order (a lane whose face voxel is missing, or whose |grad phi| is 0, takes the scalar
-/// code's branch by a blend) and no FMA: the same bits (tested).
-/// The gradients of the inner voxels at[0..3], from a GradientField.
-__attribute__((target("avx2"), always_inline)) inline void cachedGradient4(
-    const GradientField& grad, const std::size_t (&at)[4], __m256d (&g)[3]) {
-    g[0] = _mm256_setr_pd(grad.x[at[0]], grad.x[at[1]], grad.x[at[2]], grad.x[at[3]]);
-    g[1] = _mm256_setr_pd(grad.y[at[0]], grad.y[at[1]], grad.y[at[2]], grad.y[at[3]]);
-    g[2] = _mm256_setr_pd(grad.z[at[0]], grad.z[at[1]], grad.z[at[2]], grad.z[at[3]]);
+/// The least float f with double(f) >= x: for a float p, |p| < x exactly when |p| < f.
+inline float floatAtLeast(double x) {
+    float f = static_cast<float>(x);
+    if (double(f) < x) f = std::nextafter(f, std::numeric_limits<float>::infinity());
+    return f;
 }
 
-/// The gradients come from `grad` (computeNormals' of this phi): voxel idx[l] is inner voxel
-/// k[l], and a face neighbour that is not an inner voxel has its gradient computed here.
-__attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
-                                                       const InnerBand& inner,
-                                                       const GradientField& grad,
-                                                       const std::int32_t (&idx)[4],
-                                                       const std::size_t (&k)[4],
-                                                       double (&out)[4]) {
-    const __m256d zero = _mm256_setzero_pd(), half = _mm256_set1_pd(0.5);
-    __m256d gi[3];
-    cachedGradient4(grad, k, gi);
-    const __m256d gl = length4(gi);
-    const __m256d glOk = _mm256_cmp_pd(gl, zero, _CMP_GT_OQ);
-    auto phiAt = [&](std::int32_t i) { return double(band.phi[std::size_t(i)]); };
-    const __m256d pi = _mm256_setr_pd(phiAt(idx[0]), phiAt(idx[1]), phiAt(idx[2]), phiAt(idx[3]));
-    __m256d sum = zero;
-    for (int a = 0; a < 3; ++a) {
-        const __m256d central = _mm256_and_pd(_mm256_div_pd(gi[a], gl), glOk);
-        __m256d face[2];
-        for (int s = 0; s < 2; ++s) {
-            std::int32_t j[4];
-            for (int l = 0; l < 4; ++l) j[l] = band.nb[std::size_t(idx[l])][std::size_t(2 * a + s)];
-            // lanes whose face voxel is missing (stored as the voxel itself)
-            const __m256d missing = _mm256_castsi256_pd(_mm256_cmpeq_epi64(
-                _mm256_setr_epi64x(j[0], j[1], j[2], j[3]),
-                _mm256_setr_epi64x(idx[0], idx[1], idx[2], idx[3])));
-            __m256d gj[3];
-            std::size_t kj[4];
-            bool outside = false;  // a face voxel in the band but not in the inner band
-            for (int l = 0; l < 4; ++l) {
-                kj[l] = std::size_t(inner.nb[std::size_t(2 * a + s)][k[l]]);
-                outside = outside || (kj[l] == k[l] && j[l] != idx[l]);
-            }
-            if (outside) {
-                gradient4(band, j, gj);  // (a missing voxel's lane is blended away below)
-            } else {
-                cachedGradient4(grad, kj, gj);
-            }
-            const __m256d pj = _mm256_setr_pd(phiAt(j[0]), phiAt(j[1]), phiAt(j[2]), phiAt(j[3]));
-            const __m256d d = s ? _mm256_sub_pd(pj, pi) : _mm256_sub_pd(pi, pj);
-            __m256d len2 = _mm256_mul_pd(d, d);
-            for (int c = 0; c < 3; ++c) {
-                if (c == a) continue;
-                const __m256d t = _mm256_mul_pd(half, _mm256_add_pd(gi[c], gj[c]));
-                len2 = _mm256_add_pd(len2, _mm256_mul_pd(t, t));
-            }
-            const __m256d value = _mm256_and_pd(_mm256_div_pd(d, _mm256_sqrt_pd(len2)),
-                                                _mm256_cmp_pd(len2, zero, _CMP_GT_OQ));
-            face[s] = _mm256_blendv_pd(value, central, missing);
-        }
-        sum = _mm256_add_pd(sum, _mm256_sub_pd(face[1], face[0]));
+/// The row kernel's data: phi and the gradients in row layout (computeNormals fills them,
+/// see RowCopy), and its scratch.
+struct CompactRows {
+    BigVector<float> phi, kappa;
+    NormalField grad;
+    BigVector<std::uint8_t> fixup;
+    void resize(const InnerRows& rows) {
+        phi.resize(8 * rows.rows());
+        grad.resize(8 * rows.rows());
+        kappa.resize(8 * rows.rows());
+        fixup.resize(rows.rows());
     }
-    _mm256_storeu_pd(out, sum);
+    RowCopy copy(const InnerRows& rows) { return RowCopy{rows.slot.data(), &grad, phi.data()}; }
+};
+
+#if CURVFLOW_X86
+/// The -x, +x, -y, +y, -z or +z neighbours (face f) of the eight voxels `c` of one row of
+/// `field`, whose neighbour rows are q, without masks (lanes whose neighbour is not an inner
+/// voxel hold some other value).
+__attribute__((target("avx2"), always_inline)) inline __m256 rowFace(const float* field, __m256 c,
+                                                                    const std::int32_t q[6],
+                                                                    int f) {
+    if (f < 4) return _mm256_loadu_ps(field + 8 * std::size_t(q[f]));
+    if (f == 4) {  // lane z <- z - 1, lane 0 <- lane 7 of the row below
+        return _mm256_blend_ps(
+            _mm256_permutevar8x32_ps(c, _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6)),
+            _mm256_set1_ps(field[8 * std::size_t(q[4]) + 7]), 0x01);
+    }
+    return _mm256_blend_ps(_mm256_permutevar8x32_ps(c, _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7)),
+                           _mm256_set1_ps(field[8 * std::size_t(q[5])]), 0x80);
+}
+
+/// compactCurvatureAt * invDx for the lanes of rows [b, e) with |phi| < limit whose six face
+/// neighbours are inner voxels, eight at a time with phi and the gradients in row layout
+/// (the same float operations in the same order, no FMA: the same bits). Other lanes get 0;
+/// the lanes with |phi| < limit and a face neighbour outside the inner band are marked in
+/// fixup[r] for the scalar code (they need the central normal or a band voxel's gradient).
+__attribute__((target("avx2"))) void compactCurvatureRowsAvx2(
+    const InnerRows& rows, const float* phi, const NormalField& grad, float limit, float invDx,
+    float* kappa, std::uint8_t* fixup, std::size_t b, std::size_t e) {
+    const float* g[3] = {grad.x.data(), grad.y.data(), grad.z.data()};
+    const __m256 absMask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff)),
+                 lim = _mm256_set1_ps(limit), half = _mm256_set1_ps(0.5f),
+                 zero = _mm256_setzero_ps(), scale = _mm256_set1_ps(invDx);
+    for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
+        const unsigned own = rows.lanes[r];
+        const __m256 c = _mm256_loadu_ps(phi + 8 * r);
+        const unsigned near =
+            unsigned(_mm256_movemask_ps(_mm256_cmp_ps(_mm256_and_ps(c, absMask), lim, _CMP_LT_OQ))) & own;
+        if (near == 0) {
+            _mm256_storeu_ps(kappa + 8 * r, zero);
+            fixup[r] = 0;
+            continue;
+        }
+        std::int32_t q[6];
+        __m256 mask[6];
+        rowFaces(rows, r, q, mask);
+        __m256 all = mask[0];
+        for (int f = 1; f < 6; ++f) all = _mm256_and_ps(all, mask[f]);
+        const unsigned fast = near & unsigned(_mm256_movemask_ps(all));
+        fixup[r] = std::uint8_t(near & ~fast);
+        __m256 gi[3];
+        for (int a = 0; a < 3; ++a) gi[a] = _mm256_loadu_ps(g[a] + 8 * r);
+        __m256 sum = zero;
+        for (int a = 0; a < 3; ++a) {
+            const int c1 = a == 0 ? 1 : 0, c2 = a == 2 ? 1 : 2;
+            __m256 face[2];
+            for (int s = 0; s < 2; ++s) {
+                const int f = 2 * a + s;
+                const __m256 pj = rowFace(phi, c, q, f);
+                const __m256 d = s ? _mm256_sub_ps(pj, c) : _mm256_sub_ps(c, pj);
+                const __m256 t1 = _mm256_mul_ps(half, _mm256_add_ps(gi[c1], rowFace(g[c1], gi[c1], q, f)));
+                const __m256 t2 = _mm256_mul_ps(half, _mm256_add_ps(gi[c2], rowFace(g[c2], gi[c2], q, f)));
+                const __m256 len2 = _mm256_add_ps(
+                    _mm256_add_ps(_mm256_mul_ps(d, d), _mm256_mul_ps(t1, t1)), _mm256_mul_ps(t2, t2));
+                face[s] = _mm256_and_ps(_mm256_div_ps(d, _mm256_sqrt_ps(len2)),
+                                        _mm256_cmp_ps(len2, zero, _CMP_GT_OQ));
+            }
+            sum = _mm256_add_ps(sum, _mm256_sub_ps(face[1], face[0]));
+        }
+        _mm256_storeu_ps(kappa + 8 * r, _mm256_and_ps(_mm256_mul_ps(sum, scale), laneMask(fast)));
+    }
 }
 #endif
 
@@ -997,7 +1040,7 @@ __attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
 /// n_a(i + 1/2) = D+_a phi / |grad phi|_face, where |grad phi|_face combines D+_a phi with the
 /// mean of the other central derivatives at the face's two voxels. A face with a missing
 /// voxel contributes the central normal of the voxel itself. Only voxels with |phi| < `limit`
-/// (world units) are computed (the rest are 0): the damping uses no others.
+/// (world units) are computed (the rest are 0): the damping uses no others. In floats.
 ///
 /// Why: N0 and both divergences of the refit are central differences, which are blind to an
 /// odd-even (+-A checkerboard) ripple of phi along an axis. Such a ripple then survives any
@@ -1005,45 +1048,43 @@ __attribute__((target("avx2"))) void compactCurvature4(const FlatBand& band,
 /// faces) and shows as a stripe texture in total curvature. kappa_c - div N0 is ~0 on smooth
 /// surfaces and large on the ripple; "aniso" adds it, times its conductance g so that kept
 /// creases keep a zero force. Ripple at iteration 40: 0.005 voxel.
-/// `vectorized`: four voxels at a time in AVX2 (compactCurvature4, with the gradients of
-/// `grad`), the same bits.
-void compactCurvature(const FlatBand& band, const InnerBand& inner, const GradientField& grad,
-                      double dx, double limit, bool threaded, bool vectorized,
+/// `rows` (the AVX2 path, with `cr` the phi and gradients computeNormals put in row layout):
+/// eight voxels at a time on the rows, the voxels next to the inner band's edge one at a
+/// time; the same bits as without (tested).
+void compactCurvature(const FlatBand& band, const InnerBand& inner, const InnerRows* rows,
+                      CompactRows& cr, double dx, double limit, bool threaded,
                       BigVector<float>& kappa) {
     kappa.resize(inner.size());
-    const double invDx = 1.0 / dx;
-    (void)vectorized;
-    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
+    const float invDx = float(1.0 / dx), limitF = floatAtLeast(limit);
 #if CURVFLOW_X86
-        // Voxels within the limit, four at a time; the last ones of the block one at a time.
-        std::int32_t idx[4];
-        std::size_t at[4];
-        int queued = 0;
+    if (rows) {
+        cr.fixup[0] = 0;  // row 0, the empty row
+        forEachBlock(rows->rows(), threaded, [&](std::size_t b, std::size_t e) {
+            compactCurvatureRowsAvx2(*rows, cr.phi.data(), cr.grad, limitF, invDx,
+                                     cr.kappa.data(), cr.fixup.data(), b, e);
+        });
+        gatherRows(*rows, cr.kappa.data(), kappa.data(), threaded);
+        forEachBlock(rows->rows(), threaded, [&](std::size_t b, std::size_t e) {
+            for (std::size_t r = b; r < e; ++r) {
+                const unsigned own = rows->lanes[r];
+                for (unsigned rest = cr.fixup[r]; rest; rest &= rest - 1) {
+                    const unsigned z = unsigned(__builtin_ctz(rest));
+                    const std::size_t k =
+                        std::size_t(rows->first[r]) + std::size_t(popcount64(own & ((1u << z) - 1u)));
+                    kappa[k] = compactCurvatureAt(band, inner.full[k]) * invDx;
+                }
+            }
+        });
+        return;
+    }
 #endif
+    (void)rows;
+    (void)cr;
+    forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
         for (std::size_t k = b; k < e; ++k) {
             const std::int32_t i = inner.full[k];
-            if (!(std::abs(double(band.phi[std::size_t(i)])) < limit)) {
-                kappa[k] = 0.f;
-                continue;
-            }
-#if CURVFLOW_X86
-            if (vectorized) {
-                idx[queued] = i;
-                at[queued] = k;
-                if (++queued == 4) {
-                    double sum[4];
-                    compactCurvature4(band, inner, grad, idx, at, sum);
-                    for (int l = 0; l < 4; ++l) kappa[at[l]] = float(sum[l] * invDx);
-                    queued = 0;
-                }
-                continue;
-            }
-#endif
-            kappa[k] = float(compactCurvatureAt(band, i) * invDx);
+            kappa[k] = std::abs(band.phi[std::size_t(i)]) < limitF ? compactCurvatureAt(band, i) * invDx : 0.f;
         }
-#if CURVFLOW_X86
-        for (int l = 0; l < queued; ++l) kappa[at[l]] = float(compactCurvatureAt(band, idx[l]) * invDx);
-#endif
     });
 }
 
@@ -1100,8 +1141,15 @@ protected:
             mRows.build(mBand, mInner, threaded);
             rows = &mRows;
         }
-        GradientField* grad = mAnisotropic && mVectorized ? &mGrad : nullptr;
-        computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, grad);
+        // aniso, vectorized: phi and the gradients in row layout too, for compactCurvature
+        RowCopy copy{};
+        const RowCopy* rc = nullptr;
+        if (mAnisotropic && mVectorized) {
+            if (process) mCompact.resize(mRows);
+            copy = mCompact.copy(mRows);
+            rc = &copy;
+        }
+        computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, rc);
 
         // 2. Process the normals (anisotropic: conductance from a regularised copy), and take
         //    div N (the refit's target) and div N0 (its first current value).
@@ -1130,10 +1178,11 @@ protected:
         maxChange = 0.0;
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
-            if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, grad);
+            if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, rc);
             if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mVectorized, mDivNow);  // rows: done
             if (mAnisotropic) {
-                compactCurvature(mBand, mInner, mGrad, dx, kRippleBand * dx, threaded, mVectorized, mKappaC);
+                compactCurvature(mBand, mInner, mVectorized ? &mRows : nullptr, mCompact, dx,
+                                 kRippleBand * dx, threaded, mKappaC);
             }
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 for (std::size_t i = b; i < e; ++i) {
@@ -1193,7 +1242,7 @@ private:
     InnerRows mRows;
     RowScratch mRowScratch;
     NormalField mN0, mNormals, mRegularised, mScratch;
-    GradientField mGrad;  ///< aniso, vectorized: the gradients computeNormals made
+    CompactRows mCompact;  ///< aniso, vectorized: phi and the gradients in row layout
     BigVector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
     BigVector<float> mKappaC;
 };

@@ -324,10 +324,10 @@ std::size_t differingVoxels(const openvdb::FloatGrid& a, const openvdb::FloatGri
 /// Six steps of iso and aniso on `scene` with the default parameters and with `other`:
 /// the same statistics and the same grid, bit for bit. Six steps include the renormalisation
 /// after iteration 4 (in place), and the steps after it on the renormalised band.
-void expectSameBits(const std::string& scene, const EvolverParams& other) {
+void expectSameBits(const openvdb::FloatGrid& input, const EvolverParams& other) {
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
-        auto a = makeEvolver(m, makeScene(scene));
-        auto b = makeEvolver(m, makeScene(scene), other);
+        auto a = makeEvolver(m, input.deepCopy());
+        auto b = makeEvolver(m, input.deepCopy(), other);
         for (int i = 0; i < 6; ++i) {
             const StepStats sa = a->step(a->dt()), sb = b->step(b->dt());
             EXPECT_EQ(sa.energy, sb.energy) << m;
@@ -335,6 +335,9 @@ void expectSameBits(const std::string& scene, const EvolverParams& other) {
         }
         EXPECT_EQ(differingVoxels(a->grid(), b->grid()), 0u) << m;
     }
+}
+void expectSameBits(const std::string& scene, const EvolverParams& other) {
+    expectSameBits(*makeScene(scene), other);
 }
 }  // namespace
 
@@ -350,6 +353,12 @@ TEST(Evolver, VectorizedAndScalarNormalDiffusionGiveTheSameBits) {
     EvolverParams scalar;
     scalar.vectorized = false;
     expectSameBits("csg,voxels=24,noise=0.5,seed=3", scalar);
+    // phi 2.5 times as steep as a distance (the band not rebuilt before the first step):
+    // then voxels within 1.5 voxels of the interface have face neighbours outside the inner
+    // band, which the row kernels leave to the scalar code
+    openvdb::FloatGrid::Ptr steep = makeScene("csg,voxels=24,noise=0.5,seed=3");
+    for (auto it = steep->beginValueAll(); it; ++it) it.setValue(2.5f * *it);
+    expectSameBits(*steep, scalar);
 }
 
 TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) {
