@@ -76,10 +76,12 @@ constexpr float kEdgeMargin = 1.5f;
 /// it is monotone.
 constexpr double kRippleBand = 1.5;
 
-/// Run body(begin, end) over blocks of [0, n).
+/// The block size of forEachBlock (fixed: per-block partial sums are thread-count independent).
+constexpr std::size_t kBlock = 2048;
+
+/// Run body(begin, end) over blocks of [0, n): [k kBlock, (k + 1) kBlock).
 template <class BodyT>
 void forEachBlock(std::size_t n, bool threaded, const BodyT& body) {
-    constexpr std::size_t kBlock = 2048;
     forEachLeaf((n + kBlock - 1) / kBlock, threaded, [&](std::size_t k) {
         body(k * kBlock, std::min(n, (k + 1) * kBlock));
     });
@@ -1173,7 +1175,6 @@ protected:
         }
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
-        mIncrement.resize(mInner.size());
         double sumSq = 0.0;
         maxChange = 0.0;
         bool finite = true;
@@ -1184,33 +1185,42 @@ protected:
                 compactCurvature(mBand, mInner, mVectorized ? &mRows : nullptr, mCompact, dx,
                                  kRippleBand * dx, threaded, mKappaC);
             }
+            // Force and update in one pass; the change statistics per block of forEachBlock
+            // (fixed blocks), added in block order: the same sums on any thread count.
+            const std::size_t nBlocks = (mInner.size() + kBlock - 1) / kBlock;
+            mBlockSums.assign(nBlocks, ChangeSums{});
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
-                for (std::size_t i = b; i < e; ++i) {
-                    double force = double(mDivNow[i]) - double(mDivTarget[i]);
-                    if (mAnisotropic) {  // odd-even damping, near the interface, edge-stopped
-                        const float p = mBand.phi[std::size_t(mInner.full[i])];
-                        if (std::abs(p) < kRippleBand * dx) {
-                            force += double(mG[i]) * (double(mKappaC[i]) - double(mDivNow[i]));
-                        }
+                ChangeSums& bs = mBlockSums[b / kBlock];
+                for (std::size_t k = b; k < e; ++k) {
+                    const std::size_t i = std::size_t(mInner.full[k]);
+                    const float p = mBand.phi[i];
+                    double force = double(mDivNow[k]) - double(mDivTarget[k]);
+                    if (mAnisotropic && std::abs(p) < kRippleBand * dx) {
+                        // odd-even damping, near the interface, edge-stopped
+                        force += double(mG[k]) * (double(mKappaC[k]) - double(mDivNow[k]));
                     }
-                    mIncrement[i] = float(dt * double(mNormGrad[i]) * force);
+                    const float inc = float(dt * double(mNormGrad[k]) * force);
+                    const float q = p + inc;
+                    mBand.phi[i] = q;
+                    *mBand.value[i] = q;
+                    if (!std::isfinite(q)) {
+                        bs.finite = false;
+                        continue;
+                    }
+                    if (std::abs(p) < dx) {
+                        const double dv = inc / dx;
+                        bs.sumSq += dv * dv;
+                        bs.maxAbs = std::max(bs.maxAbs, std::abs(dv));
+                        ++bs.count;
+                    }
                 }
             });
-            // Apply (serially: cheap, and the sums are then in a fixed order).
             ChangeSums c;
-            for (std::size_t k = 0; k < mInner.size(); ++k) {
-                const std::size_t i = std::size_t(mInner.full[k]);
-                const float p = mBand.phi[i];
-                const float q = p + mIncrement[k];
-                mBand.phi[i] = q;
-                *mBand.value[i] = q;
-                if (!std::isfinite(q)) { c.finite = false; continue; }
-                if (std::abs(p) < dx) {
-                    const double dv = mIncrement[k] / dx;
-                    c.sumSq += dv * dv;
-                    c.maxAbs = std::max(c.maxAbs, std::abs(dv));
-                    ++c.count;
-                }
+            for (const ChangeSums& bs : mBlockSums) {
+                c.sumSq += bs.sumSq;
+                c.maxAbs = std::max(c.maxAbs, bs.maxAbs);
+                c.count += bs.count;
+                c.finite = c.finite && bs.finite;
             }
             sumSq += c.rms() * c.rms();
             maxChange = std::max(maxChange, c.maxAbs);
@@ -1243,7 +1253,8 @@ private:
     RowScratch mRowScratch;
     NormalField mN0, mNormals, mRegularised, mScratch;
     CompactRows mCompact;  ///< aniso, vectorized: phi and the gradients in row layout
-    BigVector<float> mNormGrad, mDivTarget, mDivNow, mG, mIncrement;
+    BigVector<float> mNormGrad, mDivTarget, mDivNow, mG;
+    std::vector<ChangeSums> mBlockSums;  ///< the refit's change statistics per block
     BigVector<float> mKappaC;
 };
 }  // namespace
