@@ -43,8 +43,8 @@ struct Sample {
 };
 
 /// @brief A grid's leaves in a flat array over their bounding box, so that a probe finds the
-/// leaf holding a voxel by an index computation and one load instead of a tree walk (the walk
-/// was 40 % of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
+/// leaf holding a voxel by an index computation and one load instead of a tree walk (about a
+/// third of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
 /// Immutable once built: build one per grid and share it among every probe of that grid
 /// (ProbeT::setLeafTable; measureTable does). The grid must outlive it and not change.
 /// No table is kept (empty()) when the box would have more than kMaxCells leaf cells, or
@@ -52,9 +52,11 @@ struct Sample {
 /// probes then walk the tree as without one.
 class LeafTable {
 public:
-    /// A leaf's buffer and value mask (nullptr: every voxel active).
+    /// A leaf's buffer and value mask.
     struct Entry {
         const float* data = nullptr;  ///< nullptr: no leaf at this cell (tile or background)
+        /// the mask's words as bytes (byte 8 x + y: the z-bits of row x, y); nullptr: every
+        /// voxel of the leaf is active
         const std::uint8_t* activeBytes = nullptr;
     };
     static constexpr std::size_t kMaxCells = std::size_t(1) << 20;  ///< 16 MiB of entries
@@ -66,8 +68,11 @@ public:
     /// @brief The entry of the leaf whose origin is `origin` (leaf-aligned), or nullptr when
     /// the table has no such cell (outside the box, or no table).
     const Entry* find(const openvdb::Coord& origin) const {
-        const unsigned i = unsigned(origin[0] - mLo[0]) >> 3, j = unsigned(origin[1] - mLo[1]) >> 3,
-                       k = unsigned(origin[2] - mLo[2]) >> 3;
+        // in 64 bits: a cell below the box wraps to a huge index, and nothing overflows
+        auto cell = [&](int a) {
+            return std::uint64_t(std::int64_t(origin[a]) - std::int64_t(mLo[a])) >> 3;
+        };
+        const std::uint64_t i = cell(0), j = cell(1), k = cell(2);
         if (i >= mDim[0] || j >= mDim[1] || k >= mDim[2]) return nullptr;
         return &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
     }

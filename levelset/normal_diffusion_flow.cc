@@ -352,7 +352,6 @@ struct NormalField {
     const BigVector<float>& operator[](int a) const { return a == 0 ? x : a == 1 ? y : z; }
 };
 
-
 /// Where computeNormals also puts each inner voxel's gradient (as floats) and phi, in row
 /// layout (InnerRows::slot): compactCurvature's row kernel reads them there.
 struct RowCopy {
