@@ -57,6 +57,7 @@ struct BenchOptions {
     bool noItk = false;
     int itkIterations = 0;      ///< 0: 5 x iterations
     double itkConductance = -1; ///< < 0: matched to ours (sqrt(2) mu, see conductance note)
+    int raceRepeats = 2;        ///< runs of each side of every ITK race row; the fastest is kept
 };
 
 struct Row {
@@ -167,6 +168,7 @@ struct ItkRun {
     std::string reason;            ///< why not ok
     nlohmann::json info;           ///< curvflow-itk-smooth's JSON line
     std::string command;
+    std::filesystem::path json;    ///< where its JSON line was written
     std::map<int, double> errAt;   ///< iteration -> RMS error (voxels); 0 = the input
     double dx = 0;
 
@@ -211,6 +213,7 @@ ItkRun runItk(const fs::path& exe, const std::string& sceneSpec, const std::stri
     const fs::path prefix = dir / (tag + "-" + filter + "-");
     const fs::path output = dir / (tag + "-" + filter + "-out.nrrd");
     const fs::path json = dir / (tag + "-" + filter + ".json");
+    run.json = json;
     const fs::path log = dir / (tag + "-" + filter + ".log");
     std::ostringstream cmd;
     cmd << shellQuote(exe.string()) << " --input " << shellQuote(input.string()) << " --output "
@@ -378,6 +381,7 @@ fs::path findItk(const std::string& given) {
 
 int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& global) {
     CF_CHECK(ConfigError, o.iterations >= 2, "--iterations must be >= 2");
+    CF_CHECK(ConfigError, o.raceRepeats >= 1, "--race-repeats must be >= 1, got ", o.raceRepeats);
     const int itkIterations = o.itkIterations > 0 ? o.itkIterations : 5 * o.iterations;
     CF_CHECK(ConfigError, itkIterations >= o.iterations,
              "--itk-iterations must be >= --iterations (", o.iterations, "), got ", itkIterations);
@@ -440,8 +444,19 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         for (const char* filter : {"iso", "aniso"}) {
             const Ours& mine = std::string(filter) == "iso" ? iso : aniso;
             const Row& ours = mine.front().first;
-            const ItkRun r = runItk(itkExe, spec, filter, o.iterations, itkIterations,
-                                    itkConductance, global.effectiveThreads(), itkDir);
+            // the fastest of raceRepeats runs (to iteration o.iterations: the timed point);
+            // the runs compute the same surfaces, only their time varies
+            ItkRun r = runItk(itkExe, spec, filter, o.iterations, itkIterations, itkConductance,
+                              global.effectiveThreads(), itkDir);
+            for (int rep = 1; rep < o.raceRepeats && r.ok; ++rep) {
+                ItkRun again = runItk(itkExe, spec, filter, o.iterations, itkIterations,
+                                      itkConductance, global.effectiveThreads(), itkDir);
+                if (again.ok && again.cumulativeMs(o.iterations) < r.cumulativeMs(o.iterations)) {
+                    r = std::move(again);
+                }
+            }
+            // itk/*.json holds the kept run's line (the later runs wrote the same path)
+            if (r.ok && o.raceRepeats > 1) writeFileAtomically(r.json, r.info.dump() + "\n");
             nlohmann::json j{{"scene", spec}, {"filter", filter}, {"command", r.command},
                              {"ok", r.ok}};
             if (!r.ok) {
@@ -466,19 +481,24 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     };
     // Our iso and aniso runs raced against ITK on `spec`, at ITK's dt (kItkDtFactor), so
     // iteration k of both is the same simulated time: the defaults, then ITK's schedule.
+    // Each is the fastest of raceRepeats runs, as ITK's are (the same surfaces; only time varies).
     auto oursForItk = [&](const std::string& spec, const char* method) {
-        Ours runs(2);
-        runs[0].first = runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded,
-                                &runs[0].second);
-        show(runs[0].first);
-        if (haveItk) {
-            runs[1].first = runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded,
-                                    &runs[1].second, levelset::EvolverParams{}.renormEvery,
-                                    std::nullopt, kItkNormalEvery, kItkNormalSubsteps);
-            runs[1].first.method += "/itk-schedule";
-            show(runs[1].first);
-        } else {
-            runs.pop_back();
+        Ours runs(haveItk ? 2 : 1);
+        for (std::size_t which = 0; which < runs.size(); ++which) {
+            for (int rep = 0; rep < (haveItk ? o.raceRepeats : 1); ++rep) {
+                Curve curve;
+                Row row = which == 0
+                              ? runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm,
+                                        threaded, &curve)
+                              : runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm,
+                                        threaded, &curve, levelset::EvolverParams{}.renormEvery,
+                                        std::nullopt, kItkNormalEvery, kItkNormalSubsteps);
+                if (rep == 0 || row.msPerIteration < runs[which].first.msPerIteration) {
+                    runs[which] = {std::move(row), std::move(curve)};
+                }
+            }
+            if (which == 1) runs[1].first.method += "/itk-schedule";
+            show(runs[which].first);
         }
         return runs;
     };
@@ -677,6 +697,7 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     } else {
         res["itk_executable"] = itkExe.string();
         res["itk_iterations"] = itkIterations;
+        res["race_repeats"] = o.raceRepeats;
         res["itk_aniso_conductance"] = itkConductance;
         res["itk_runs"] = itkRuns;
         nlohmann::json eq = nlohmann::json::array();
@@ -720,6 +741,8 @@ Command addBenchSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
                     "iterations of each ITK run, measured on the way (0: 5 x --iterations)");
     app->add_option("--itk-conductance", o->itkConductance,
                     "ITK aniso NormalProcessConductance (< 0: sqrt(2) x our mu - 0.001, matched)");
+    app->add_option("--race-repeats", o->raceRepeats,
+                    "runs of each side of every ITK race row (ours and ITK's); the fastest is kept");
     return {app, [o, app, &global]() { return runBench(*o, *app, global); }};
 }
 

@@ -16,6 +16,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -215,6 +216,19 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
     }
     EXPECT_EQ(schedule, 8);
     EXPECT_TRUE(fs::exists(dir / "with" / "itk.csv"));
+    // each side of the race is the fastest of --race-repeats (default 2) runs, and itk/*.json
+    // holds the line of the run that is reported, not of the last one
+    EXPECT_EQ(m["results"]["race_repeats"].get<int>(), 2);
+    std::set<double> reported;
+    for (const auto& run : runs) reported.insert(run["update_ms"].get<double>());
+    int jsons = 0;
+    for (const auto& e : fs::directory_iterator(dir / "with" / "itk")) {
+        if (e.path().extension() != ".json") continue;
+        const auto j = nlohmann::json::parse(curvflow::readFile(e.path()));
+        EXPECT_EQ(reported.count(j["update_ms"].get<double>()), 1u) << e.path();
+        ++jsons;
+    }
+    EXPECT_EQ(jsons, 8);
 
     r = runCurvflow(common + (dir / "without").string() + " --no-itk");
     ASSERT_EQ(r.exitCode, 0) << r.err;
