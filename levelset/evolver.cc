@@ -54,11 +54,10 @@ StepStats Evolver::step(double dt) {
     if (watchEnergy && !mHaveEnergy) measure();  // resumed, or not measured yet: sets mEnergy
     const double energyBefore = mEnergy;  // (measure() below overwrites mEnergy)
     double rms = 0.0, maxChange = 0.0;
-    bool finite = std::isfinite(dt) && dt > 0.0 && advance(dt, rms, maxChange);
     double renormSeconds = 0.0;
-    auto renorm = [&] {
+    auto renorm = [&](bool mayKeepBand) {
         WallTimer renormTimer;
-        const bool keep = renormalizationKeepsBand();
+        const bool keep = mayKeepBand && renormalizationKeepsBand();
         if (keep) {
             renormalizeInPlace(*mGrid, mParams.renormIterations, mParams.threaded,
                                *mParams.renormScheme, &mRenormScratch);
@@ -69,13 +68,16 @@ StepStats Evolver::step(double dt) {
         bandRebuilt(!keep);
         renormSeconds += renormTimer.seconds();
     };
+    bool finite = std::isfinite(dt) && dt > 0.0;
+    if (finite && rebuildBeforeAdvance()) renorm(false);
+    finite = finite && advance(dt, rms, maxChange);
     const bool due = finite && renormalizationDue();
-    if (due) renorm();
+    if (due) renorm(true);
     ++mIteration;
     mTime += dt;
     StepStats s = measure();
     if (finite && s.finite && !due && watchEnergy && s.energy > energyBefore) {
-        renorm();
+        renorm(true);
         s = measure();
     }
     mEnergy = s.energy;

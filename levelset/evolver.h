@@ -184,6 +184,12 @@ protected:
     /// (voxels added and removed); otherwise only the values changed (renormalizeInPlace keeps
     /// every voxel's leaf-buffer address).
     virtual void bandRebuilt(bool /*topologyChanged*/) {}
+    /// @brief Whether step() should rebuild the band (renormalise around the interface, as
+    /// when renormalizationKeepsBand() is false) before this iteration's advance(): for a
+    /// method whose advance() does expensive work tied to the band's voxels (iso/aniso's
+    /// normal processing), which a rebuild right after it would throw away. Like
+    /// renormalizationDue() a function of phi and the iteration count only. Default: false.
+    virtual bool rebuildBeforeAdvance() { return false; }
     /// @brief true: a step that was not due to renormalise still does when it raised the
     /// total-curvature energy (then measures again). Default: false.
     virtual bool renormalizesWhenEnergyRises() const { return false; }

@@ -16,7 +16,10 @@
 ///   4. the base class renormalises phi (LevelSetTracker) after every
 ///      EvolverParams::renormEvery-th iteration, and sooner when the interface has moved
 ///      towards the band's edge (renormalizationDue()). Only then is the band rebuilt
-///      around the interface (dilate, trim); otherwise it is renormalised in place.
+///      around the interface (dilate, trim); otherwise it is renormalised in place. A step
+///      that processes the normals rebuilds the band before it when the edge is already
+///      within a quarter voxel of the trigger (rebuildBeforeAdvance()): a rebuild soon after
+///      would otherwise force a second processing.
 ///
 /// Data layout. Every step works on flat arrays, not on the tree:
 /// - FlatBand: all active voxels in leaf order, their six face neighbours and their address
@@ -69,6 +72,11 @@ constexpr float kInnerBand = 3.5f;
 /// voxels sit at halfWidth - 1 or further, so the interface has moved half a voxel towards
 /// the edge since.
 constexpr float kEdgeMargin = 1.5f;
+/// A step that processes the normals rebuilds the band first when an edge voxel is nearer the
+/// interface than halfWidth - kProcessEdgeMargin voxels (a quarter voxel short of where a
+/// rebuild puts the edge), so that the processed target is not thrown away by a rebuild a
+/// few iterations later: see rebuildBeforeAdvance().
+constexpr float kProcessEdgeMargin = 1.25f;
 
 /// "aniso" adds g (kappa_c - div N0) to the refit force where |phi| < kRippleBand voxels
 /// (see compactCurvature). Farther out the term fought the tracker: with renormalisation every
@@ -1114,6 +1122,15 @@ protected:
         mPhiLoaded = false;  // renormalised: the leaf buffers hold new values
     }
     bool renormalizesWhenEnergyRises() const override { return true; }
+    /// A processing step whose band is already near its edge would be followed by a rebuild,
+    /// and the rebuild by another processing (the target lives on the inner band's voxels):
+    /// rebuild first. Typical at the first step of a noisy input, whose band edge is not at a
+    /// distance of halfWidth - 1 (the noisy torus at 64 voxels: 2.7 voxels, 0.2 from the
+    /// trigger; it drifted there by iteration 13 and the 20-iteration run processed twice).
+    bool rebuildBeforeAdvance() override {
+        if (!loadBand() && !processingScheduled()) return false;
+        return bandNearEdge(kProcessEdgeMargin);
+    }
 
     bool advance(double dt, double& rms, double& maxChange) override {
         openvdb::FloatGrid& phi = *mGrid;
@@ -1121,17 +1138,12 @@ protected:
         const double dx = phi.voxelSize()[0];
 
         // 1. Normals from phi on the inner band.
-        const bool rebuilt = !mBand.matches(phi);
-        if (rebuilt) mBand.build(phi, threaded);
-        // The flat copy of phi is current unless the grid was renormalised (bandRebuilt) or
-        // this is the first step: the refit below writes both.
-        if (rebuilt || !mPhiLoaded) mBand.load(threaded);
-        mPhiLoaded = true;
+        const bool rebuilt = loadBand();
         // With normalEvery K > 1 the normals are processed at every K-th iteration (and after
         // a band rebuild, or when this evolver's iterations were not consecutive); in between
         // phi is refit to the last target on the inner band selected then (ITK's schedule).
-        const bool process = rebuilt || mTargetIteration < 0 || mIteration != mLastIteration + 1 ||
-                             mIteration % std::max(1, *mParams.normalEvery) == 0;
+        const bool process = rebuilt || mBandNew || processingScheduled();
+        mBandNew = false;
         mLastIteration = mIteration;
         if (process) {
             mInner.select(mBand, kInnerBand * float(dx), threaded);
@@ -1228,21 +1240,40 @@ protected:
         rms = std::sqrt(sumSq);
 
         // 4. Has the interface come near the band's edge? (Then rebuild it now.)
-        const float edgeLimit = (float(mHalfWidth) - kEdgeMargin) * float(dx);
-        mNearEdge = false;
-        for (const std::int32_t i : mBand.edge) {
-            if (std::abs(mBand.phi[std::size_t(i)]) < edgeLimit) {
-                mNearEdge = true;
-                break;
-            }
-        }
+        mNearEdge = bandNearEdge(kEdgeMargin);
         return finite;
     }
 
 private:
+    /// Build the flat band if phi's topology changed (@return true then), and load phi into
+    /// it unless it is current (the refit writes both; a renormalisation only the grid).
+    bool loadBand() {
+        const bool rebuilt = !mBand.matches(*mGrid);
+        if (rebuilt) mBand.build(*mGrid, mParams.threaded);
+        if (rebuilt || !mPhiLoaded) mBand.load(mParams.threaded);
+        mPhiLoaded = true;
+        mBandNew |= rebuilt;  // (rebuildBeforeAdvance may build it before advance sees it)
+        return rebuilt;
+    }
+    /// Processing due by the schedule (or because iterations were not consecutive).
+    bool processingScheduled() const {
+        return mTargetIteration < 0 || mIteration != mLastIteration + 1 ||
+               mIteration % std::max(1, *mParams.normalEvery) == 0;
+    }
+    /// Whether an edge voxel of the loaded band is nearer the interface than halfWidth -
+    /// margin voxels.
+    bool bandNearEdge(float margin) const {
+        const float edgeLimit = (float(mHalfWidth) - margin) * float(mGrid->voxelSize()[0]);
+        for (const std::int32_t i : mBand.edge) {
+            if (std::abs(mBand.phi[std::size_t(i)]) < edgeLimit) return true;
+        }
+        return false;
+    }
+
     bool mAnisotropic;
     bool mNearEdge = false;
     bool mPhiLoaded = false;  ///< mBand.phi equals the grid's values (see advance)
+    bool mBandNew = false;    ///< mBand was built since the last advance (process then)
     bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
     int mTargetIteration = -1;  ///< iteration whose normals mDivTarget and mG hold; -1: none
     int mLastIteration = -2;    ///< the iteration of the last advance()

@@ -361,6 +361,27 @@ TEST(Evolver, VectorizedAndScalarNormalDiffusionGiveTheSameBits) {
     expectSameBits(*steep, scalar);
 }
 
+namespace {
+/// min |phi| (voxels) over the band's edge: active voxels with an inactive face neighbour.
+double nearestEdgeVoxel(const openvdb::FloatGrid& g) {
+    auto acc = g.getConstAccessor();
+    const double dx = g.voxelSize()[0];
+    double nearest = 1e9;
+    for (auto it = g.cbeginValueOn(); it; ++it) {
+        bool edge = false;
+        for (int a = 0; a < 3; ++a) {
+            for (int s : {-1, 1}) {
+                openvdb::Coord q = it.getCoord();
+                q[a] += s;
+                edge = edge || !acc.isValueOn(q);
+            }
+        }
+        if (edge) nearest = std::min(nearest, std::abs(double(*it)) / dx);
+    }
+    return nearest;
+}
+}  // namespace
+
 TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) {
     EvolverParams p;
     p.renormEvery = 3;
@@ -384,22 +405,6 @@ TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) 
     const float dx = float(shifted->voxelSize()[0]);
     for (auto it = shifted->beginValueOn(); it; ++it) it.setValue(*it + 1.7f * dx);
     auto f = makeEvolver("iso", shifted, p);
-    auto nearestEdgeVoxel = [&](const openvdb::FloatGrid& g) {  // min |phi| / dx on the edge
-        auto acc = g.getConstAccessor();
-        double nearest = 1e9;
-        for (auto it = g.cbeginValueOn(); it; ++it) {
-            bool edge = false;
-            for (int a = 0; a < 3; ++a) {
-                for (int s2 : {-1, 1}) {
-                    openvdb::Coord q = it.getCoord();
-                    q[a] += s2;
-                    edge = edge || !acc.isValueOn(q);
-                }
-            }
-            if (edge) nearest = std::min(nearest, std::abs(double(*it)) / dx);
-        }
-        return nearest;
-    };
     EXPECT_LT(nearestEdgeVoxel(f->grid()), 2.5);
     EXPECT_GT(f->step(f->dt()).renormSeconds, 0.0);
     EXPECT_GE(nearestEdgeVoxel(f->grid()), 2.5) << "rebuilt around the interface";
@@ -646,6 +651,32 @@ TEST(Evolver, NormalsProcessedEveryFourthIterationCostLittleAccuracy) {
                     "every iteration), %.4f (every 4th)\n", m.c_str(), noisy, ea, eb);
         EXPECT_LT(ea, 0.25 * noisy) << m;
         EXPECT_LT(eb, (m == "iso" ? 1.05 : 1.10) * ea) << m;
+    }
+}
+
+TEST(Evolver, AProcessingStepRebuildsABandNearItsEdgeFirst) {
+    // The noisy torus's band edge is 2.70 voxels from the interface (a rebuild puts it at 3):
+    // not near enough to force a rebuild (4 - 1.5 voxels), but the normals processed on it at
+    // the first step would be thrown away at iteration 13, when the edge drifted to 2.5, and
+    // processed again. A processing step rebuilds the band first when its edge is within
+    // halfWidth - 1.25 voxels. On ITK's schedule (normals every 100 iterations) the band is
+    // then rebuilt at the first step and never again in 20 iterations: the normals are
+    // processed once, as ITK's are.
+    for (const std::string m : {"iso", "aniso"}) {
+        EvolverParams p;
+        p.normalEvery = 100;
+        auto e = makeEvolver(m, makeScene("torus,voxels=64,noise=0.5,seed=1"), p);
+        ASSERT_EQ(e->halfWidthVoxels(), 4) << m;
+        const double edge0 = nearestEdgeVoxel(e->grid());
+        EXPECT_GT(edge0, 2.5) << m;   // no forced rebuild
+        EXPECT_LT(edge0, 2.75) << m;  // but due before processing
+        const openvdb::FloatGrid::Ptr input = e->grid().deepCopy();
+        EXPECT_GT(e->step(e->dt()).renormSeconds, 0.0) << m;  // (renormEvery is 4)
+        EXPECT_FALSE(input->tree().hasSameTopology(e->grid().tree())) << m << ": rebuilt";
+        EXPECT_GE(nearestEdgeVoxel(e->grid()), 2.9) << m;
+        const openvdb::FloatGrid::Ptr first = e->grid().deepCopy();
+        for (int i = 2; i <= 20; ++i) e->step(e->dt());
+        EXPECT_TRUE(first->tree().hasSameTopology(e->grid().tree())) << m << ": no rebuild later";
     }
 }
 
