@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 
 #include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
@@ -438,6 +439,53 @@ void renormalizeInPlaceByTracker(openvdb::FloatGrid& phi, int iterations, bool t
         }
     };
     if (threaded) tbb::parallel_for(leafs.leafRange(), clamp); else clamp(leafs.leafRange());
+}
+
+float nearestEdgeDistance(const openvdb::FloatGrid& phi, bool threaded) {
+    static_assert(kDim == 8, "a mask word is one x-slice (y * 8 + z) of an 8^3 leaf");
+    constexpr std::uint64_t kZ0 = 0x0101010101010101ull, kZ7 = kZ0 << 7;
+    openvdb::tree::LeafManager<const openvdb::FloatTree> leafs(phi.tree());
+    using Range = openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange;
+    auto body = [&](const Range& range, float nearest) {
+        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(phi.tree());
+        for (auto leaf = range.begin(); leaf; ++leaf) {
+            const auto& mask = leaf->getValueMask();
+            // the mask words of the leaf and of its six face neighbours (-x, +x, -y, +y, -z,
+            // +z): an absent leaf is a tile, all active or all inactive
+            std::uint64_t a[8], nb[6][8];
+            for (int x = 0; x < 8; ++x) a[x] = mask.template getWord<std::uint64_t>(openvdb::Index(x));
+            for (int f = 0; f < 6; ++f) {
+                openvdb::Coord o = leaf->origin();
+                o[f / 2] += f % 2 ? kDim : -kDim;
+                if (const Leaf* n = acc.probeConstLeaf(o)) {
+                    const auto& m = n->getValueMask();
+                    for (int x = 0; x < 8; ++x) nb[f][x] = m.template getWord<std::uint64_t>(openvdb::Index(x));
+                } else {
+                    const std::uint64_t all = acc.isValueOn(o) ? ~std::uint64_t(0) : 0;
+                    for (int x = 0; x < 8; ++x) nb[f][x] = all;
+                }
+            }
+            const float* v = leaf->buffer().data();
+            for (int x = 0; x < 8; ++x) {
+                // bit (y, z): whether that voxel's neighbour along each direction is active
+                const std::uint64_t xm = x > 0 ? a[x - 1] : nb[0][7];
+                const std::uint64_t xp = x < 7 ? a[x + 1] : nb[1][0];
+                const std::uint64_t ym = (a[x] << 8) | (nb[2][x] >> 56);
+                const std::uint64_t yp = (a[x] >> 8) | (nb[3][x] << 56);
+                const std::uint64_t zm = ((a[x] << 1) & ~kZ0) | ((nb[4][x] >> 7) & kZ0);
+                const std::uint64_t zp = ((a[x] >> 1) & ~kZ7) | ((nb[5][x] << 7) & kZ7);
+                for (std::uint64_t edge = a[x] & ~(xm & xp & ym & yp & zm & zp); edge;
+                     edge &= edge - 1) {
+                    nearest = std::min(nearest, std::abs(v[64 * x + __builtin_ctzll(edge)]));
+                }
+            }
+        }
+        return nearest;
+    };
+    const float none = std::numeric_limits<float>::infinity();
+    if (!threaded) return body(leafs.leafRange(), none);
+    return tbb::parallel_reduce(
+        leafs.leafRange(), none, body, [](float p, float q) { return std::min(p, q); });
 }
 
 bool allFinite(const openvdb::FloatGrid& phi) {

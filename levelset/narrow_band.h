@@ -87,4 +87,10 @@ void renormalizeInPlaceByTracker(openvdb::FloatGrid& phi, int iterations, bool t
 /// @brief true when every active value and the background are finite.
 bool allFinite(const openvdb::FloatGrid& phi);
 
+/// @brief The band's edge nearest the interface: min |phi| (world units) over the active
+/// voxels that have an inactive face neighbour; +infinity when there is none. From the leaves'
+/// value masks, 64 voxels per word (an active tile counts as active voxels), so it costs a
+/// small fraction of a pass over the band's values.
+float nearestEdgeDistance(const openvdb::FloatGrid& phi, bool threaded = true);
+
 }  // namespace curvflow::levelset

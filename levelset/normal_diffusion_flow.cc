@@ -166,15 +166,6 @@ struct FlatBand {
                 }
             });
         }
-        // The index of voxel (row r, z) of a leaf, -1 where it is not active.
-        auto indexOf = [](const LeafInfo& l, int r, int z) -> std::int32_t {
-            const unsigned bits = l.rowBits[r];
-            if (!((bits >> z) & 1u)) return -1;
-            return l.first + l.rowStart[r] + popcount64(bits & ((1u << z) - 1u));
-        };
-        auto inLeaf = [&](std::int32_t leaf, int r, int z) -> std::int32_t {
-            return leaf >= 0 ? indexOf(info[std::size_t(leaf)], r, z) : -1;
-        };
         leafFirst.resize(nLeafs);
         leafFace.resize(nLeafs);
         for (std::size_t n = 0; n < nLeafs; ++n) {
@@ -188,40 +179,77 @@ struct FlatBand {
         leafCount = grid.tree().leafCount();
         activeVoxels = grid.tree().activeVoxelCount();
         static_assert(kDim == 8, "rows of 8 voxels: one byte of the value mask");
+        // rank[bits][z]: the set bits of `bits` below bit z (a row's voxels before voxel z)
+        static const std::array<std::array<std::uint8_t, 8>, 256> rank = [] {
+            std::array<std::array<std::uint8_t, 8>, 256> t{};
+            for (unsigned bits = 0; bits < 256; ++bits) {
+                for (unsigned z = 0; z < 8; ++z) t[bits][z] = std::uint8_t(popcount64(bits & ((1u << z) - 1u)));
+            }
+            return t;
+        }();
+        // A neighbour row: its active bits and the index of its first active voxel (the
+        // row of an absent leaf has no bits).
+        struct Row {
+            unsigned bits = 0;
+            std::int32_t first = 0;
+        };
+        auto rowOf = [&](std::int32_t leaf, int r) {
+            Row row;
+            if (leaf >= 0) {
+                const LeafInfo& l = info[std::size_t(leaf)];
+                row.bits = l.rowBits[r];
+                row.first = l.first + l.rowStart[r];
+            }
+            return row;
+        };
+        BigVector<std::uint8_t> onEdge(static_cast<std::size_t>(count));
         forEachLeaf(nLeafs, threaded, [&](std::size_t n) {
             Leaf& leaf = leafs.leaf(n);
             const LeafInfo& l = info[n];
+            const std::int32_t self = std::int32_t(n);
             float* data = leaf.buffer().data();
             for (int r = 0; r < 64; ++r) {
                 const unsigned bits = l.rowBits[r];
                 if (!bits) continue;
                 const int x = r >> 3, y = r & 7;
+                // -x, +x, -y, +y rows (same z lanes); across a leaf face, the neighbour leaf's
+                // far side. -z, +z: the row continues into the leaves below and above.
+                const Row side[4] = {
+                    x > 0 ? rowOf(self, r - 8) : rowOf(l.face[0], 56 + y),
+                    x < 7 ? rowOf(self, r + 8) : rowOf(l.face[1], y),
+                    y > 0 ? rowOf(self, r - 1) : rowOf(l.face[2], 8 * x + 7),
+                    y < 7 ? rowOf(self, r + 1) : rowOf(l.face[3], 8 * x)};
+                const Row below = rowOf(l.face[4], r), above = rowOf(l.face[5], r);
+                // z - 1 and z + 1 active, lane by lane (lane 0 from below, lane 7 from above)
+                const unsigned down = ((bits << 1) | (below.bits >> 7)) & 0xffu;
+                const unsigned up = (bits >> 1) | ((above.bits & 1u) << 7);
+                const unsigned inner = side[0].bits & side[1].bits & side[2].bits & side[3].bits & down & up;
+                const std::int32_t belowTop = below.first + rank[below.bits][7];
+                const std::int32_t aboveBottom = above.first;
                 std::int32_t i = l.first + l.rowStart[r];
                 for (unsigned rest = bits; rest; rest &= rest - 1, ++i) {
                     const int z = __builtin_ctz(rest);
                     const openvdb::Index pos = openvdb::Index(8 * r + z);
                     value[std::size_t(i)] = data + pos;
                     slot[std::size_t(i)] = std::uint32_t(n) * Leaf::SIZE + pos;
-                    // -x, +x, -y, +y, -z, +z; across a leaf face, the far side of the neighbour
-                    const std::int32_t j[6] = {
-                        x > 0 ? indexOf(l, r - 8, z) : inLeaf(l.face[0], 56 + y, z),
-                        x < 7 ? indexOf(l, r + 8, z) : inLeaf(l.face[1], y, z),
-                        y > 0 ? indexOf(l, r - 1, z) : inLeaf(l.face[2], 8 * x + 7, z),
-                        y < 7 ? indexOf(l, r + 1, z) : inLeaf(l.face[3], 8 * x, z),
-                        z > 0 ? ((bits >> (z - 1)) & 1u ? i - 1 : -1) : inLeaf(l.face[4], r, 7),
-                        z < 7 ? ((bits >> (z + 1)) & 1u ? i + 1 : -1) : inLeaf(l.face[5], r, 0)};
                     Neighbours& out = nb[std::size_t(i)];
-                    for (int f = 0; f < 6; ++f) out[std::size_t(f)] = j[f] >= 0 ? j[f] : i;
+                    for (int f = 0; f < 4; ++f) {
+                        const Row& q = side[f];
+                        out[std::size_t(f)] = (q.bits >> z) & 1u ? q.first + rank[q.bits][z] : i;
+                    }
+                    out[4] = (down >> z) & 1u ? (z > 0 ? i - 1 : belowTop) : i;
+                    out[5] = (up >> z) & 1u ? (z < 7 ? i + 1 : aboveBottom) : i;
+                    onEdge[std::size_t(i)] = std::uint8_t(((inner >> z) & 1u) ^ 1u);
                 }
             }
         });
-        edge.clear();
-        for (std::size_t i = 0; i < std::size_t(count); ++i) {
-            const Neighbours& v = nb[i];
-            if (std::find(v.begin(), v.end(), std::int32_t(i)) != v.end()) {
-                edge.push_back(std::int32_t(i));
-            }
+        edge.resize(std::size_t(count));
+        std::size_t edges = 0;
+        for (std::size_t i = 0; i < std::size_t(count); ++i) {  // branch-free compaction
+            edge[edges] = std::int32_t(i);
+            edges += onEdge[i];
         }
+        edge.resize(edges);
     }
 
     void load(bool threaded) {
@@ -1128,7 +1156,14 @@ protected:
     /// distance of halfWidth - 1 (the noisy torus at 64 voxels: 2.7 voxels, 0.2 from the
     /// trigger; it drifted there by iteration 13 and the 20-iteration run processed twice).
     bool rebuildBeforeAdvance() override {
-        if (!loadBand() && !processingScheduled()) return false;
+        const float limit = (float(mHalfWidth) - kProcessEdgeMargin) * float(mGrid->voxelSize()[0]);
+        if (!mBand.matches(*mGrid)) {
+            // the first step, or the band was rebuilt: processing is due; take the edge from
+            // the value masks, since the flat band may have to be built again
+            return nearestEdgeDistance(*mGrid, mParams.threaded) < limit;
+        }
+        if (!processingScheduled()) return false;
+        loadBand();
         return bandNearEdge(kProcessEdgeMargin);
     }
 
@@ -1142,8 +1177,7 @@ protected:
         // With normalEvery K > 1 the normals are processed at every K-th iteration (and after
         // a band rebuild, or when this evolver's iterations were not consecutive); in between
         // phi is refit to the last target on the inner band selected then (ITK's schedule).
-        const bool process = rebuilt || mBandNew || processingScheduled();
-        mBandNew = false;
+        const bool process = rebuilt || processingScheduled();
         mLastIteration = mIteration;
         if (process) {
             mInner.select(mBand, kInnerBand * float(dx), threaded);
@@ -1252,7 +1286,6 @@ private:
         if (rebuilt) mBand.build(*mGrid, mParams.threaded);
         if (rebuilt || !mPhiLoaded) mBand.load(mParams.threaded);
         mPhiLoaded = true;
-        mBandNew |= rebuilt;  // (rebuildBeforeAdvance may build it before advance sees it)
         return rebuilt;
     }
     /// Processing due by the schedule (or because iterations were not consecutive).
@@ -1273,7 +1306,6 @@ private:
     bool mAnisotropic;
     bool mNearEdge = false;
     bool mPhiLoaded = false;  ///< mBand.phi equals the grid's values (see advance)
-    bool mBandNew = false;    ///< mBand was built since the last advance (process then)
     bool mVectorized = mParams.vectorized && cpuHasAvx2Fma();
     int mTargetIteration = -1;  ///< iteration whose normals mDivTarget and mG hold; -1: none
     int mLastIteration = -2;    ///< the iteration of the last advance()

@@ -382,6 +382,42 @@ double nearestEdgeVoxel(const openvdb::FloatGrid& g) {
 }
 }  // namespace
 
+TEST(NarrowBand, NearestEdgeDistanceIsTheVoxelByVoxelMinimum) {
+    // The mask-word computation against the voxel-by-voxel definition, on bands whose edges
+    // cross leaf faces in every direction, with and without threads.
+    for (const char* spec : {"sphere,voxels=24", "torus,voxels=32,noise=0.5,seed=3",
+                             "csg,voxels=40,noise=0.3,seed=2"}) {
+        openvdb::FloatGrid::Ptr g = makeScene(spec);
+        for (int w : {3, 4}) {
+            resizeBand(*g, w);
+            const double dx = g->voxelSize()[0];
+            for (bool threaded : {false, true}) {
+                EXPECT_FLOAT_EQ(nearestEdgeDistance(*g, threaded) / dx, nearestEdgeVoxel(*g))
+                    << spec << " W " << w << " threaded " << threaded;
+            }
+        }
+    }
+    // An active tile next to a leaf is active: the leaf's face towards it is not an edge.
+    // A full leaf at [0, 8)^3 (0.5 everywhere, 0.125 at (7, 3, 3), inside its +x face) and an
+    // active leaf-sized tile at [8, 16) x [0, 8)^2: every face voxel but those at x = 7 is an
+    // edge (0.5); (7, 3, 3) would be the nearest if the tile were taken for inactive.
+    openvdb::FloatGrid g(1.0f);
+    g.tree().addTile(1, openvdb::Coord(8, 0, 0), 0.25f, true);
+    auto acc = g.getAccessor();
+    for (int x = 0; x < 8; ++x) {
+        for (int y = 0; y < 8; ++y) {
+            for (int z = 0; z < 8; ++z) acc.setValueOn(openvdb::Coord(x, y, z), 0.5f);
+        }
+    }
+    acc.setValueOn(openvdb::Coord(7, 3, 3), 0.125f);
+    ASSERT_NE(g.tree().probeConstLeaf(openvdb::Coord(0)), nullptr);
+    EXPECT_EQ(nearestEdgeDistance(g, false), 0.5f);
+    acc.setValueOff(openvdb::Coord(8, 3, 3), 1.0f);  // (turns the tile into a leaf)
+    EXPECT_EQ(nearestEdgeDistance(g, false), 0.125f);
+    openvdb::FloatGrid empty(1.0f);
+    EXPECT_EQ(nearestEdgeDistance(empty, false), std::numeric_limits<float>::infinity());
+}
+
 TEST(Evolver, RenormalisesEveryKthIterationAndWhenTheInterfaceNearsTheBandEdge) {
     EvolverParams p;
     p.renormEvery = 3;
