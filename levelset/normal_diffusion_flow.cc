@@ -16,10 +16,10 @@
 ///   4. the base class renormalises phi (LevelSetTracker) after every
 ///      EvolverParams::renormEvery-th iteration, and sooner when the interface has moved
 ///      towards the band's edge (renormalizationDue()). Only then is the band rebuilt
-///      around the interface (dilate, trim); otherwise it is renormalised in place. A step
-///      that processes the normals rebuilds the band before it when the edge is already
-///      within a quarter voxel of the trigger (rebuildBeforeAdvance()): a rebuild soon after
-///      would otherwise force a second processing.
+///      around the interface (dilate, trim); otherwise it is renormalised in place. With
+///      normalEvery > 1 a step that processes the normals rebuilds the band before it when
+///      the edge is already within a quarter voxel of the trigger (rebuildBeforeAdvance()):
+///      a rebuild soon after would otherwise force a second processing.
 ///
 /// Data layout. Every step works on flat arrays, not on the tree:
 /// - FlatBand: all active voxels in leaf order, their six face neighbours and their address
@@ -1150,12 +1150,14 @@ protected:
         mPhiLoaded = false;  // renormalised: the leaf buffers hold new values
     }
     bool renormalizesWhenEnergyRises() const override { return true; }
-    /// A processing step whose band is already near its edge would be followed by a rebuild,
-    /// and the rebuild by another processing (the target lives on the inner band's voxels):
-    /// rebuild first. Typical at the first step of a noisy input, whose band edge is not at a
+    /// With normalEvery > 1, a processing step whose band is already near its edge would be
+    /// followed by a rebuild, and the rebuild by another processing (the target lives on the
+    /// inner band's voxels): rebuild first. Typical at the first step of a noisy input, whose band edge is not at a
     /// distance of halfWidth - 1 (the noisy torus at 64 voxels: 2.7 voxels, 0.2 from the
     /// trigger; it drifted there by iteration 13 and the 20-iteration run processed twice).
     bool rebuildBeforeAdvance() override {
+        // Normals processed every iteration are never reused: a rebuild costs no processing.
+        if (*mParams.normalEvery <= 1) return false;
         const float limit = (float(mHalfWidth) - kProcessEdgeMargin) * float(mGrid->voxelSize()[0]);
         if (!mBand.matches(*mGrid)) {
             // the first step, or the band was rebuilt: processing is due; take the edge from

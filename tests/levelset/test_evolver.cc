@@ -662,14 +662,19 @@ TEST(Evolver, NormalsProcessedEveryFourthIterationCostLittleAccuracy) {
     // normalEvery = 4: iteration 1 processes the normals as normalEvery = 1 does (same bits),
     // iteration 2 only refits to that target (different bits); after 40 iterations the RMS
     // distance to the true sphere is within 5 % (iso) and 10 % (aniso) of processing every
-    // iteration, and both are far below the noise.
+    // iteration, and both are far below the noise. The input's band is rebuilt first, so
+    // that normalEvery = 4 does not rebuild it before processing (normalEvery = 1 never does:
+    // AProcessingStepRebuildsABandNearItsEdgeFirst).
     const SceneSpec truth = parseSceneSpec("sphere,voxels=32");
+    openvdb::FloatGrid::Ptr input = makeScene("sphere,voxels=32,noise=0.5,seed=2");
+    resizeBand(*input, 4);
+    renormalize(*input, EvolverParams{}.renormIterations);
     for (const std::string& m : {std::string("iso"), std::string("aniso")}) {
         EvolverParams every, fourth;
         every.normalEvery = 1;  // (iso's default is 4)
         fourth.normalEvery = 4;
-        auto a = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), every);
-        auto b = makeEvolver(m, makeScene("sphere,voxels=32,noise=0.5,seed=2"), fourth);
+        auto a = makeEvolver(m, input->deepCopy(), every);
+        auto b = makeEvolver(m, input->deepCopy(), fourth);
         const double noisy = shapeError(a->grid(), truth).rmsVoxels;
         a->step(a->dt());
         b->step(b->dt());
@@ -695,7 +700,7 @@ TEST(Evolver, AProcessingStepRebuildsABandNearItsEdgeFirst) {
     // not near enough to force a rebuild (4 - 1.5 voxels), but the normals processed on it at
     // the first step would be thrown away at iteration 13, when the edge drifted to 2.5, and
     // processed again. A processing step rebuilds the band first when its edge is within
-    // halfWidth - 1.25 voxels. On ITK's schedule (normals every 100 iterations) the band is
+    // halfWidth - 1.25 voxels (when the normals are reused: normalEvery > 1). On ITK's schedule (normals every 100 iterations) the band is
     // then rebuilt at the first step and never again in 20 iterations: the normals are
     // processed once, as ITK's are.
     for (const std::string m : {"iso", "aniso"}) {
@@ -714,6 +719,14 @@ TEST(Evolver, AProcessingStepRebuildsABandNearItsEdgeFirst) {
         for (int i = 2; i <= 20; ++i) e->step(e->dt());
         EXPECT_TRUE(first->tree().hasSameTopology(e->grid().tree())) << m << ": no rebuild later";
     }
+    // Normals processed every iteration are never reused, so the same band is not rebuilt
+    // early (aniso's default; the first step keeps the band's voxels).
+    EvolverParams every;
+    every.normalEvery = 1;
+    auto e = makeEvolver("aniso", makeScene("torus,voxels=64,noise=0.5,seed=1"), every);
+    const openvdb::FloatGrid::Ptr input = e->grid().deepCopy();
+    EXPECT_EQ(e->step(e->dt()).renormSeconds, 0.0);
+    EXPECT_TRUE(input->tree().hasSameTopology(e->grid().tree()));
 }
 
 TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
