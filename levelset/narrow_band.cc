@@ -453,13 +453,17 @@ float nearestEdgeDistance(const openvdb::FloatGrid& phi, bool threaded) {
             // the mask words of the leaf and of its six face neighbours (-x, +x, -y, +y, -z,
             // +z): an absent leaf is a tile, all active or all inactive
             std::uint64_t a[8], nb[6][8];
-            for (int x = 0; x < 8; ++x) a[x] = mask.template getWord<std::uint64_t>(openvdb::Index(x));
+            for (int x = 0; x < 8; ++x) {
+                a[x] = mask.template getWord<std::uint64_t>(openvdb::Index(x));
+            }
             for (int f = 0; f < 6; ++f) {
                 openvdb::Coord o = leaf->origin();
                 o[f / 2] += f % 2 ? kDim : -kDim;
                 if (const Leaf* n = acc.probeConstLeaf(o)) {
                     const auto& m = n->getValueMask();
-                    for (int x = 0; x < 8; ++x) nb[f][x] = m.template getWord<std::uint64_t>(openvdb::Index(x));
+                    for (int x = 0; x < 8; ++x) {
+                        nb[f][x] = m.template getWord<std::uint64_t>(openvdb::Index(x));
+                    }
                 } else {
                     const std::uint64_t all = acc.isValueOn(o) ? ~std::uint64_t(0) : 0;
                     for (int x = 0; x < 8; ++x) nb[f][x] = all;

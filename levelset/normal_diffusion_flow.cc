@@ -183,7 +183,9 @@ struct FlatBand {
         static const std::array<std::array<std::uint8_t, 8>, 256> rank = [] {
             std::array<std::array<std::uint8_t, 8>, 256> t{};
             for (unsigned bits = 0; bits < 256; ++bits) {
-                for (unsigned z = 0; z < 8; ++z) t[bits][z] = std::uint8_t(popcount64(bits & ((1u << z) - 1u)));
+                for (unsigned z = 0; z < 8; ++z) {
+                    t[bits][z] = std::uint8_t(popcount64(bits & ((1u << z) - 1u)));
+                }
             }
             return t;
         }();
@@ -223,7 +225,8 @@ struct FlatBand {
                 // z - 1 and z + 1 active, lane by lane (lane 0 from below, lane 7 from above)
                 const unsigned down = ((bits << 1) | (below.bits >> 7)) & 0xffu;
                 const unsigned up = (bits >> 1) | ((above.bits & 1u) << 7);
-                const unsigned inner = side[0].bits & side[1].bits & side[2].bits & side[3].bits & down & up;
+                const unsigned inner =
+                    side[0].bits & side[1].bits & side[2].bits & side[3].bits & down & up;
                 const std::int32_t belowTop = below.first + rank[below.bits][7];
                 const std::int32_t aboveBottom = above.first;
                 std::int32_t i = l.first + l.rowStart[r];
@@ -1152,9 +1155,10 @@ protected:
     bool renormalizesWhenEnergyRises() const override { return true; }
     /// With normalEvery > 1, a processing step whose band is already near its edge would be
     /// followed by a rebuild, and the rebuild by another processing (the target lives on the
-    /// inner band's voxels): rebuild first. Typical at the first step of a noisy input, whose band edge is not at a
-    /// distance of halfWidth - 1 (the noisy torus at 64 voxels: 2.7 voxels, 0.2 from the
-    /// trigger; it drifted there by iteration 13 and the 20-iteration run processed twice).
+    /// inner band's voxels): rebuild first. Typical at the first step of a noisy input, whose
+    /// band edge is not at a distance of halfWidth - 1 (the noisy torus at 64 voxels: 2.7
+    /// voxels, 0.2 from the trigger; it drifted there by iteration 13, and the 20-iteration
+    /// run processed the normals twice).
     bool rebuildBeforeAdvance() override {
         // Normals processed every iteration are never reused: a rebuild costs no processing.
         if (*mParams.normalEvery <= 1) return false;

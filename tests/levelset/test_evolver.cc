@@ -700,9 +700,9 @@ TEST(Evolver, AProcessingStepRebuildsABandNearItsEdgeFirst) {
     // not near enough to force a rebuild (4 - 1.5 voxels), but the normals processed on it at
     // the first step would be thrown away at iteration 13, when the edge drifted to 2.5, and
     // processed again. A processing step rebuilds the band first when its edge is within
-    // halfWidth - 1.25 voxels (when the normals are reused: normalEvery > 1). On ITK's schedule (normals every 100 iterations) the band is
-    // then rebuilt at the first step and never again in 20 iterations: the normals are
-    // processed once, as ITK's are.
+    // halfWidth - 1.25 voxels (when the normals are reused: normalEvery > 1). On ITK's
+    // schedule (normals every 100 iterations) the band is then rebuilt at the first step and
+    // never again in 20 iterations: the normals are processed once, as ITK's are.
     for (const std::string m : {"iso", "aniso"}) {
         EvolverParams p;
         p.normalEvery = 100;
