@@ -57,7 +57,7 @@ struct BenchOptions {
     bool noItk = false;
     int itkIterations = 0;      ///< 0: 5 x iterations
     double itkConductance = -1; ///< < 0: matched to ours (sqrt(2) mu, see conductance note)
-    int raceRepeats = 2;        ///< runs of each side of every ITK race row; the fastest is kept
+    int raceRepeats = 3;        ///< runs of each side of every ITK race row; the fastest is kept
 };
 
 struct Row {
@@ -436,25 +436,70 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
             std::cout << "  " << r.status << "\n";
         }
     };
-    // ITK iso and aniso on `spec`, compared with our runs of the same kind (with curves):
-    // [0] the method's defaults (ITK's rows are paired with it), [1] ITK's normal schedule.
+    // Our runs raced against ITK on `spec`, at ITK's dt (kItkDtFactor), so iteration k of
+    // both is the same simulated time, with curves: [0] the method's defaults (ITK's rows are
+    // paired with it), [1] ITK's schedule, and for aniso [2] ITK's schedule with second-order
+    // ENO renormalisation (iso's default scheme; aniso's default HJWENO5 keeps creases better
+    // at our own schedule, README, *The renormalisation's scheme*).
     using Ours = std::vector<std::pair<Row, Curve>>;
-    auto raceItk = [&](const std::string& spec, const Ours& iso, const Ours& aniso) {
-        if (!haveItk) return;
-        for (const char* filter : {"iso", "aniso"}) {
-            const Ours& mine = std::string(filter) == "iso" ? iso : aniso;
-            const Row& ours = mine.front().first;
-            // the fastest of raceRepeats runs (to iteration o.iterations: the timed point);
-            // the runs compute the same surfaces, only their time varies
-            ItkRun r = runItk(itkExe, spec, filter, o.iterations, itkIterations, itkConductance,
-                              global.effectiveThreads(), itkDir);
-            for (int rep = 1; rep < o.raceRepeats && r.ok; ++rep) {
-                ItkRun again = runItk(itkExe, spec, filter, o.iterations, itkIterations,
-                                      itkConductance, global.effectiveThreads(), itkDir);
-                if (again.ok && again.cumulativeMs(o.iterations) < r.cumulativeMs(o.iterations)) {
-                    r = std::move(again);
+    auto runOursForItk = [&](const std::string& spec, const char* method, std::size_t which) {
+        Curve curve;
+        Row row = which == 0
+                      ? runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded, &curve)
+                      : runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm, threaded,
+                                &curve, levelset::EvolverParams{}.renormEvery,
+                                which == 2 ? std::optional(levelset::RenormScheme::Second)
+                                           : std::nullopt,
+                                kItkNormalEvery, kItkNormalSubsteps);
+        if (which == 1) row.method += "/itk-schedule";
+        if (which == 2) row.method += "/itk-schedule+second";
+        return std::make_pair(std::move(row), std::move(curve));
+    };
+    auto configurations = [&](const char* method) -> std::size_t {
+        return !haveItk ? 1 : std::string(method) == "aniso" ? 3 : 2;
+    };
+    // Every side of the race is the fastest of raceRepeats runs (the runs compute the same
+    // surfaces, only their time varies; ITK's to iteration o.iterations, the timed point). The
+    // repeats are interleaved: each runs all of ours on `spec` and then ITK's two filters
+    // once, so a slow phase of this shared machine (they last seconds to minutes) tends to
+    // fall on both sides instead of on one. `methods`: ours to race (iso, aniso).
+    auto race = [&](const std::string& spec, const std::vector<const char*>& methods) {
+        std::map<std::string, Ours> ours;
+        std::map<std::string, ItkRun> itk;
+        const int repeats = haveItk ? o.raceRepeats : 1;
+        for (int rep = 0; rep < repeats; ++rep) {
+            for (const char* method : methods) {
+                Ours& mine = ours[method];
+                mine.resize(configurations(method));
+                for (std::size_t which = 0; which < mine.size(); ++which) {
+                    auto run = runOursForItk(spec, method, which);
+                    if (rep == 0 || run.first.msPerIteration < mine[which].first.msPerIteration) {
+                        mine[which] = std::move(run);
+                    }
                 }
             }
+            if (!haveItk) continue;
+            for (const char* filter : methods) {
+                auto it = itk.find(filter);
+                if (it != itk.end() && !it->second.ok) continue;  // failed: reported as such
+                ItkRun run = runItk(itkExe, spec, filter, o.iterations, itkIterations,
+                                    itkConductance, global.effectiveThreads(), itkDir);
+                if (it == itk.end()) {
+                    itk.emplace(filter, std::move(run));
+                } else if (!run.ok || run.cumulativeMs(o.iterations) <
+                                          it->second.cumulativeMs(o.iterations)) {
+                    it->second = std::move(run);
+                }
+            }
+        }
+        for (const char* method : methods) {
+            for (const auto& [row, curve] : ours[method]) show(row);
+        }
+        for (const char* filter : methods) {
+            if (!haveItk) break;
+            ItkRun& r = itk[filter];
+            const Ours& mine = ours[filter];
+            const Row& paired = mine.front().first;
             // itk/*.json holds the kept run's line (the later runs wrote the same path)
             if (r.ok && o.raceRepeats > 1) writeFileAtomically(r.json, r.info.dump() + "\n");
             nlohmann::json j{{"scene", spec}, {"filter", filter}, {"command", r.command},
@@ -474,33 +519,11 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
             for (const auto& [k, err] : r.errAt) errs[std::to_string(k)] = err;
             j["rms_error_voxels_at_iteration"] = errs;
             itkRuns.push_back(j);
-            show(itkRow(r, spec, filter, o.iterations, ours));
-            if (itkIterations > o.iterations) show(itkRow(r, spec, filter, itkIterations, ours));
+            show(itkRow(r, spec, filter, o.iterations, paired));
+            if (itkIterations > o.iterations) show(itkRow(r, spec, filter, itkIterations, paired));
             for (const auto& [row, curve] : mine) equal.push_back(equalError(spec, filter, row, curve, r));
         }
-    };
-    // Our iso and aniso runs raced against ITK on `spec`, at ITK's dt (kItkDtFactor), so
-    // iteration k of both is the same simulated time: the defaults, then ITK's schedule.
-    // Each is the fastest of raceRepeats runs, as ITK's are (the same surfaces; only time varies).
-    auto oursForItk = [&](const std::string& spec, const char* method) {
-        Ours runs(haveItk ? 2 : 1);
-        for (std::size_t which = 0; which < runs.size(); ++which) {
-            for (int rep = 0; rep < (haveItk ? o.raceRepeats : 1); ++rep) {
-                Curve curve;
-                Row row = which == 0
-                              ? runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm,
-                                        threaded, &curve)
-                              : runOurs(spec, method, o.iterations, kItkDtFactor, kRenorm,
-                                        threaded, &curve, levelset::EvolverParams{}.renormEvery,
-                                        std::nullopt, kItkNormalEvery, kItkNormalSubsteps);
-                if (rep == 0 || row.msPerIteration < runs[which].first.msPerIteration) {
-                    runs[which] = {std::move(row), std::move(curve)};
-                }
-            }
-            if (which == 1) runs[1].first.method += "/itk-schedule";
-            show(runs[which].first);
-        }
-        return runs;
+        return ours;
     };
 
     // 1. The anchor race: clean sphere of radius sphereVoxels/2, mean-curvature flow,
@@ -513,11 +536,10 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     show(ours3);
     const Row ours2 = runOurs(sphere, "mcf", o.iterations, 1.0, kRenorm, threaded);
     show(ours2);
-    const Ours anchorIso = oursForItk(sphere, "iso");
-    const Row oursIso = anchorIso.front().first;
-    if (haveItk) {  // the anchor sphere's aniso rows exist only to pair with ITK's
-        raceItk(sphere, anchorIso, oursForItk(sphere, "aniso"));
-    }
+    // (the anchor sphere's aniso rows exist only to pair with ITK's)
+    const Row oursIso =
+        race(sphere, haveItk ? std::vector<const char*>{"iso", "aniso"}
+                             : std::vector<const char*>{"iso"})["iso"].front().first;
 
     // 2. Noisy sphere, torus, csg at equal simulated time: every row takes dt = dx^2/6 per
     //    iteration, ITK's step (mcf's kappa-time and OpenVDB's meanCurvature's too).
@@ -525,10 +547,8 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         std::ostringstream spec;
         spec << name << ",voxels=" << o.voxels << ",noise=" << o.noise << ",seed=1";
         show(runOurs(spec.str(), "mcf", o.iterations, kItkDtFactor, kRenorm, threaded));
-        const Ours iso = oursForItk(spec.str(), "iso");
-        const Ours aniso = oursForItk(spec.str(), "aniso");
         show(runOpenVdb(spec.str(), int(std::lround(o.iterations * kItkDtFactor))));
-        raceItk(spec.str(), iso, aniso);
+        race(spec.str(), {"iso", "aniso"});
     }
 
     // 3. Cost follows area: doubling the resolution (iso, noisy sphere).

@@ -204,21 +204,27 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
             EXPECT_LT(least, factor * err["0"].get<double>()) << run.dump();
         }
     }
-    // each ITK run against our defaults and against ours on ITK's normal schedule, both at
-    // ITK's dt (dx^2/6): equal simulated time at every iteration
+    // each ITK run against our defaults and against ours on ITK's normal schedule (aniso
+    // also with second-order ENO renormalisation), all at ITK's dt (dx^2/6): equal simulated
+    // time at every iteration
     const auto& equal = m["results"]["itk_equal_error"];
-    ASSERT_EQ(equal.size(), 16u);
-    int schedule = 0;
+    ASSERT_EQ(equal.size(), 4u * (2u + 3u));
+    int schedule = 0, second = 0;
     for (const auto& e : equal) {
         const std::string ours = e["our_method"].get<std::string>();
         EXPECT_EQ(ours.rfind(e["itk_method"].get<std::string>().substr(4), 0), 0u) << e.dump();
         schedule += ours.find("/itk-schedule") != std::string::npos;
+        if (ours.find("/itk-schedule+second") != std::string::npos) {
+            ++second;
+            EXPECT_EQ(ours, "aniso/itk-schedule+second") << e.dump();
+        }
     }
-    EXPECT_EQ(schedule, 8);
+    EXPECT_EQ(schedule, 4 * 3);
+    EXPECT_EQ(second, 4);
     EXPECT_TRUE(fs::exists(dir / "with" / "itk.csv"));
-    // each side of the race is the fastest of --race-repeats (default 2) runs, and itk/*.json
+    // each side of the race is the fastest of --race-repeats (default 3) runs, and itk/*.json
     // holds the line of the run that is reported, not of the last one
-    EXPECT_EQ(m["results"]["race_repeats"].get<int>(), 2);
+    EXPECT_EQ(m["results"]["race_repeats"].get<int>(), 3);
     std::set<double> reported;
     for (const auto& run : runs) reported.insert(run["update_ms"].get<double>());
     int jsons = 0;
