@@ -222,30 +222,21 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                 const bool pureScale = true;  // boxTransform: diagonal
                 const long madds = multiplyAdds(fs, pureScale);
                 // [order][threads - 1]; order 0: as given, 1: measureTable's locality sort
-                double ns[2][2] = {{0, 0}, {0, 0}};
+                double ns[2][2] = {{1e300, 1e300}, {1e300, 1e300}};
                 std::vector<double> table(static_cast<std::size_t>(tableColumns(measures)) *
                                           vol.points.size());
-                for (int sorted = 0; sorted < 2; ++sorted) {
-                    for (int t = 0; t < 2; ++t) {
-                        const int threads = t + 1;
-                        tbb::task_arena arena(threads);
-                        double best = 1e300;
-                        for (int r = 0; r <= opt->repeats; ++r) {  // r = 0 warms caches and pages
-                            WallTimer timer;
-                            arena.execute([&] {
-                                measureTable(*vol.grid, fs, measures, Inside::Higher,
-                                             vol.points.data(), vol.points.size(), table.data(),
-                                             Eigen::Vector3d(0, 0, 1), {}, 4096, sorted == 1);
-                            });
-                            if (r > 0) best = std::min(best, timer.seconds());
-                        }
-                        ns[sorted][t] = 1e9 * best / vol.points.size();
-                        manifest.addPhaseSeconds("curvflow_probe", best * opt->repeats);
-                    }
-                }
+                tbb::task_arena arenas[2] = {tbb::task_arena(1), tbb::task_arena(2)};
+                auto timeOurs = [&](int sorted, int t) {
+                    WallTimer timer;
+                    arenas[t].execute([&] {
+                        measureTable(*vol.grid, fs, measures, Inside::Higher, vol.points.data(),
+                                     vol.points.size(), table.data(), Eigen::Vector3d(0, 0, 1), {},
+                                     4096, sorted == 1);
+                    });
+                    return timer.seconds();
+                };
                 // Teem: N points minus 1 point (process start, volume load, kernel setup)
-                double teemNs = -1;
-                std::string teemSpec;
+                std::string teemSpec, teemN, teem1;
                 if (teem) {
                     const std::string k00 = teemKernelSpec(fs.value), k11 = teemKernelSpec(fs.d1),
                                       k22 = teemKernelSpec(fs.d2);
@@ -257,21 +248,39 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                                    "' -pi '" + (dir / pts).string() + "' -t double -v 0 -o '" +
                                    (dir / "teem-out.nrrd").string() + "' > /dev/null 2>&1";
                         };
-                        double bestN = 1e300, best1 = 1e300;
-                        for (int r = 0; r < std::max(2, opt->repeats - 1); ++r) {
-                            const double t1 = runTimed(cmd(vol.name + "-point1.nrrd"));
-                            const double tN = runTimed(cmd(vol.name + "-points.nrrd"));
-                            if (t1 < 0 || tN < 0) {
-                                bestN = -1;
-                                break;
-                            }
-                            best1 = std::min(best1, t1);
-                            bestN = std::min(bestN, tN);
-                        }
-                        if (bestN > 0) teemNs = 1e9 * (bestN - best1) / (vol.points.size() - 1);
-                        manifest.addPhaseSeconds("teem_gprobe", bestN > 0 ? bestN + best1 : 0);
+                        teemN = cmd(vol.name + "-points.nrrd");
+                        teem1 = cmd(vol.name + "-point1.nrrd");
                     }
                 }
+                // The repeats are interleaved: each times our four variants once and then
+                // Teem once, so a slow phase of this shared machine (seconds to minutes) tends
+                // to fall on both sides; each side keeps its best. Repeat 0 warms caches and
+                // pages (ours only).
+                double bestN = 1e300, best1 = 1e300;
+                bool teemOk = !teemN.empty();
+                for (int r = 0; r <= opt->repeats; ++r) {
+                    for (int sorted = 0; sorted < 2; ++sorted) {
+                        for (int t = 0; t < 2; ++t) {
+                            const double sec = timeOurs(sorted, t);
+                            if (r > 0) {
+                                ns[sorted][t] = std::min(ns[sorted][t], 1e9 * sec / vol.points.size());
+                                manifest.addPhaseSeconds("curvflow_probe", sec);
+                            }
+                        }
+                    }
+                    if (r == 0 || !teemOk) continue;
+                    const double t1 = runTimed(teem1);
+                    const double tN = runTimed(teemN);
+                    if (t1 < 0 || tN < 0) {
+                        teemOk = false;
+                        continue;
+                    }
+                    best1 = std::min(best1, t1);
+                    bestN = std::min(bestN, tN);
+                    manifest.addPhaseSeconds("teem_gprobe", t1 + tN);
+                }
+                const double teemNs =
+                    teemOk ? 1e9 * (bestN - best1) / double(vol.points.size() - 1) : -1.0;
                 auto ratio = [&](int sorted, int t) {
                     return teemNs > 0 ? teemNs / ((t + 1) * ns[sorted][t]) : 0.0;
                 };
