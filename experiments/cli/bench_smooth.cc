@@ -414,6 +414,10 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
     std::vector<Row> rows;
     std::vector<EqualError> equal;
     nlohmann::json itkRuns = nlohmann::json::array();
+    // error against our time and ITK's, per iteration (ITK's at its snapshot iterations):
+    // race_curves.csv, and the chart made from it
+    std::ostringstream curves;
+    curves << "scene,method,iteration,ms,rms_error_voxels\n" << std::setprecision(9);
     auto show = [&](const Row& r) {
         rows.push_back(r);
         if (!global.quiet) {
@@ -522,6 +526,19 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
             show(itkRow(r, spec, filter, o.iterations, paired));
             if (itkIterations > o.iterations) show(itkRow(r, spec, filter, itkIterations, paired));
             for (const auto& [row, curve] : mine) equal.push_back(equalError(spec, filter, row, curve, r));
+            for (const auto& [k, err] : r.errAt) {
+                curves << '"' << spec << "\",itk-" << filter << ',' << k << ','
+                       << r.cumulativeMs(k) << ',' << err << '\n';
+            }
+        }
+        for (const char* method : methods) {
+            if (!haveItk) break;
+            for (const auto& [row, curve] : ours[method]) {
+                for (std::size_t k = 0; k < curve.err.size(); ++k) {
+                    curves << '"' << spec << "\"," << row.method << ',' << k << ','
+                           << curve.ms[k] << ',' << curve.err[k] << '\n';
+                }
+            }
         }
         return ours;
     };
@@ -736,6 +753,21 @@ int runBench(const BenchOptions& o, const CLI::App& app, const GlobalOptions& gl
         res["itk_equal_error"] = eq;
         writeFileAtomically(fs::path(o.out) / "itk.csv", equalErrorCsv(equal));
         manifest.addOutput(fs::path(o.out) / "itk.csv");
+        const fs::path curvesCsv = fs::path(o.out) / "race_curves.csv";
+        writeFileAtomically(curvesCsv, curves.str());
+        manifest.addOutput(curvesCsv);
+        const bool chart = runPlot("itk_race", curvesCsv, o.out);
+        if (chart) {
+            manifest.addOutput(fs::path(o.out) / "itk_race.png");
+            manifest.addOutput(fs::path(o.out) / "itk_race.svg");
+        }
+        res["itk_race_chart"] = chart;
+        if (!global.quiet) {
+            std::cout << "race curves: " << curvesCsv.string() << "; chart: "
+                      << (chart ? (fs::path(o.out) / "itk_race.png").string()
+                                : std::string("(not made: python3 with matplotlib not found)"))
+                      << "\n";
+        }
     }
     manifest.setStatus("ok");
     manifest.write(o.out);

@@ -13,6 +13,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
+#include <cstdlib>
+#include <map>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -235,6 +238,45 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
         ++jsons;
     }
     EXPECT_EQ(jsons, 8);
+    // race_curves.csv: error against cumulative time for every one of our rows and both ITK
+    // filters on every scene, from iteration 0 (time 0, the input's error) on, time never
+    // decreasing; ITK's at its snapshot iterations up to --itk-iterations. The chart is made
+    // from it wherever Debian's python3 has matplotlib.
+    {
+        std::istringstream curves(curvflow::readFile(dir / "with" / "race_curves.csv"));
+        std::getline(curves, line);
+        EXPECT_EQ(line, "scene,method,iteration,ms,rms_error_voxels");
+        std::map<std::pair<std::string, std::string>, std::vector<std::array<double, 3>>> series;
+        while (std::getline(curves, line)) {
+            const std::size_t q = line.rfind('"');  // scene specs hold commas: quoted
+            ASSERT_NE(q, std::string::npos) << line;
+            std::istringstream rest(line.substr(q + 2));
+            std::string method, field;
+            std::getline(rest, method, ',');
+            std::array<double, 3> v{};
+            for (double& x : v) {
+                ASSERT_TRUE(std::getline(rest, field, ',')) << line;
+                x = std::stod(field);
+            }
+            series[{line.substr(1, q - 1), method}].push_back(v);
+        }
+        EXPECT_EQ(series.size(), 4u * (5u + 2u));
+        for (const auto& [key, pts] : series) {
+            ASSERT_FALSE(pts.empty());
+            EXPECT_EQ(pts.front()[0], 0.0) << key.first << " " << key.second;
+            EXPECT_EQ(pts.front()[1], 0.0) << key.first << " " << key.second;
+            for (std::size_t i = 1; i < pts.size(); ++i) {
+                EXPECT_GT(pts[i][0], pts[i - 1][0]) << key.first << " " << key.second;
+                EXPECT_GE(pts[i][1], pts[i - 1][1]) << key.first << " " << key.second;
+                EXPECT_GE(pts[i][2], 0.0);
+            }
+            const bool itk = key.second.rfind("itk-", 0) == 0;
+            EXPECT_EQ(pts.back()[0], itk ? 8.0 : 3.0) << key.first << " " << key.second;
+        }
+        const bool matplotlib = std::system("/usr/bin/python3 -c 'import matplotlib' 2>/dev/null") == 0;
+        EXPECT_EQ(m["results"]["itk_race_chart"].get<bool>(), matplotlib);
+        EXPECT_EQ(fs::exists(dir / "with" / "itk_race.png"), matplotlib);
+    }
 
     r = runCurvflow(common + (dir / "without").string() + " --no-itk");
     ASSERT_EQ(r.exitCode, 0) << r.err;
@@ -243,4 +285,5 @@ TEST_F(ItkSmooth, BenchSmoothRacesItkInTheSameRun) {
     EXPECT_EQ(m2["results"]["itk_reason"].get<std::string>(), "--no-itk");
     EXPECT_EQ(curvflow::readFile(dir / "without" / "results.csv").find(",itk-"), std::string::npos);
     EXPECT_FALSE(fs::exists(dir / "without" / "itk.csv"));
+    EXPECT_FALSE(fs::exists(dir / "without" / "race_curves.csv"));
 }
