@@ -21,6 +21,7 @@
 #include <Eigen/LU>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <type_traits>
@@ -148,7 +149,8 @@ LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
     }
     std::size_t cells = 1;
     for (int a = 0; a < 3; ++a) {
-        const std::int64_t n = ((std::int64_t(hi[a]) - lo[a]) >> 3) + 1;
+        // + 1: the empty layer past the last leaf (strideX())
+        const std::int64_t n = ((std::int64_t(hi[a]) - lo[a]) >> 3) + 2;
         if (n > std::int64_t(kMaxCells)) return;
         mDim[a] = unsigned(n);
         cells *= std::size_t(n);
@@ -163,12 +165,19 @@ LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
     using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
     for (auto it = tree.cbeginLeaf(); it; ++it) {
         const MaskT& mask = it->getValueMask();
+        static const std::array<std::uint8_t, 64> kAllOn = [] {
+            std::array<std::uint8_t, 64> a{};
+            a.fill(0xFF);
+            return a;
+        }();
         Entry e;
         e.data = it->buffer().data();  // (loads a delayed-loading buffer now, once)
+        e.maskBytes = kAllOn.data();
         if (!mask.isOn()) {
             // the mask's words as bytes: byte (8 x + y) holds the z-bits of leaf row (x, y)
             e.activeBytes = reinterpret_cast<const std::uint8_t*>(
                 &const_cast<MaskT&>(mask).template getWord<std::uint64_t>(0));
+            e.maskBytes = e.activeBytes;
         }
         mEntries[std::size_t(find(it->origin()) - mEntries.data())] = e;
     }
@@ -303,11 +312,103 @@ __attribute__((target("avx2"), flatten)) bool ProbeT<S>::fetchRowsAvx2(
 }
 #endif
 
+#if CF_PROBE_X86
+namespace {
+/// The S x S z-rows of a footprint whose leaves are data[ix][iy][iz] (the same leaf twice
+/// along an axis the footprint does not cross), as doubles into cube ([x][y][z], rows of KR
+/// doubles, lanes at or beyond S set to 0); @return the active bits of the rows, ANDed (bit
+/// z: voxel z of every row is active).
+template <int S, int KR, bool Dense>
+__attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
+                                                       const float* const (&data)[2][2][2],
+                                                       const std::uint8_t* const (&mask)[2][2][2],
+                                                       int bx, int by, int z0) {
+    // Row (x, y): source lanes j >= z0 of the first leaf's z-run and j < z0 of the next
+    // leaf's, then lane l <- source lane (z0 + l) & 7.
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256i perm = _mm256_and_si256(_mm256_add_epi32(lane, _mm256_set1_epi32(z0)),
+                                          _mm256_set1_epi32(7));
+    const __m256 fromA = _mm256_castsi256_ps(_mm256_cmpgt_epi32(lane, _mm256_set1_epi32(z0 - 1)));
+    const __m256 inS = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(S), lane));
+    unsigned active = ~0u;
+    for (int x = 0; x < S; ++x) {
+        const int ix = (bx + x) >> 3, lx = (bx + x) & 7;
+        for (int y = 0; y < S; ++y) {
+            const int iy = (by + y) >> 3, ly = (by + y) & 7;
+            const unsigned row = unsigned((lx << 3) | ly);
+            const __m256 a = _mm256_loadu_ps(data[ix][iy][0] + (row << 3));
+            const __m256 b = _mm256_loadu_ps(data[ix][iy][1] + (row << 3));
+            __m256 v = _mm256_permutevar8x32_ps(_mm256_blendv_ps(b, a, fromA), perm);
+            double* dst = cube + (x * S + y) * KR;
+            if constexpr (KR == 4) {
+                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
+            } else {
+                v = _mm256_and_ps(v, inS);
+                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
+                _mm256_store_pd(dst + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
+            }
+            if constexpr (!Dense) {
+                active &= (unsigned(mask[ix][iy][0][row]) >> z0) |
+                          (unsigned(mask[ix][iy][1][row]) << (8 - z0));
+            }
+        }
+    }
+    (void)inS;
+    return active;
+}
+}  // namespace
+#endif
+
+template <int S>
+bool ProbeT<S>::fetchFromTable(const openvdb::Coord& lo) {
+#if CF_PROBE_X86
+    if constexpr (kRow % 4 == 0) {
+        // e0 holds a leaf, so it is not in the empty layer past the box's last leaves, and
+        // e0 plus any of the strides below is still an entry of the table
+        const LeafTable::Entry* e0 = mLeafTable->find(lo & ~7);
+        if (!e0 || !e0->data) return false;
+        const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;
+        // the same leaf twice along an axis the footprint does not cross
+        const std::size_t sx = bx + S > 8 ? mLeafTable->strideX() : 0,
+                          sy = by + S > 8 ? mLeafTable->strideY() : 0, sz = z0 + S > 8 ? 1 : 0;
+        const float* data[2][2][2];
+        const std::uint8_t* mask[2][2][2];
+        bool missing = false, dense = true;
+        for (int ix = 0; ix < 2; ++ix) {
+            for (int iy = 0; iy < 2; ++iy) {
+                for (int iz = 0; iz < 2; ++iz) {
+                    const LeafTable::Entry& e =
+                        e0[std::size_t(ix) * sx + std::size_t(iy) * sy + std::size_t(iz) * sz];
+                    data[ix][iy][iz] = e.data;
+                    mask[ix][iy][iz] = e.maskBytes;
+                    missing |= e.data == nullptr;
+                    dense &= e.activeBytes == nullptr;
+                }
+            }
+        }
+        if (missing) return false;  // a tile or the background: the general path
+        constexpr unsigned kFull = (1u << S) - 1u;
+        const unsigned active =
+            dense ? copyTableRows<S, kRow, true>(mCube, data, mask, bx, by, z0)
+                  : copyTableRows<S, kRow, false>(mCube, data, mask, bx, by, z0);
+        ++mFetches;
+        ++mTableFetches;
+        mCubeAllActive = (active & kFull) == kFull;
+        mCubeRangeValid = false;
+        mCachedLo = lo;
+        return true;
+    }
+#endif
+    (void)lo;
+    return false;
+}
+
 template <int S>
 void ProbeT<S>::fetch(const openvdb::Coord& lo) {
     using LeafT = openvdb::FloatTree::LeafNodeType;
     constexpr int kDim = LeafT::DIM;  // 8
     static_assert(S <= kDim, "footprint wider than a leaf");
+    if (mLeafTable && mVectorized && fetchFromTable(lo)) return;
     ++mFetches;
     // The footprint [lo, lo + S)^3 meets at most two leaves along each axis.
     const openvdb::Coord base = lo & ~(kDim - 1);

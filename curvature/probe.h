@@ -58,6 +58,9 @@ public:
         /// the mask's words as bytes (byte 8 x + y: the z-bits of row x, y); nullptr: every
         /// voxel of the leaf is active
         const std::uint8_t* activeBytes = nullptr;
+        /// activeBytes, or 64 bytes of 0xFF where that is nullptr (set wherever data is), so
+        /// that a mask reads without a branch
+        const std::uint8_t* maskBytes = nullptr;
     };
     static constexpr std::size_t kMaxCells = std::size_t(1) << 20;  ///< 16 MiB of entries
     static constexpr std::size_t kMinFill = 64;
@@ -76,6 +79,11 @@ public:
         if (i >= mDim[0] || j >= mDim[1] || k >= mDim[2]) return nullptr;
         return &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
     }
+    /// @brief Entries per leaf step along x and along y (along z: 1). The box ends with a
+    /// layer of empty cells past its last leaf on each axis, so that the +x, +y and +z
+    /// neighbours of any entry find() returns are entries too (e + strideX() and so on).
+    std::size_t strideX() const { return std::size_t(mDim[1]) * mDim[2]; }
+    std::size_t strideY() const { return mDim[2]; }
 
 private:
     const openvdb::FloatGrid* mGrid;
@@ -127,6 +135,9 @@ public:
     }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
     std::uint64_t fetchCount() const { return mFetches; }
+    /// @brief How many of those read every leaf of the footprint from the leaf table by the
+    /// branch-free AVX2 path (fetchFromTable); the others took the general one.
+    std::uint64_t tableFetchCount() const { return mTableFetches; }
     /// @brief Find leaves in `table` (built from this probe's grid; nullptr: walk the tree).
     /// The samples are the same bit for bit either way, only faster. @throw ConfigError when
     /// the table is of another grid
@@ -157,17 +168,20 @@ private:
     static double valueBoundFactor(const WeightTable& table);
     static void weights(const WeightTable& table, double t, double* w);
     void fetch(const openvdb::Coord& lo);
+    /// fetch() without branches on the footprint's shape, when the leaf table holds every
+    /// leaf of the footprint (the AVX2 path, kRow a multiple of 4). @return false, having
+    /// fetched nothing, where it does not (a tile, the background, outside the table)
+    bool fetchFromTable(const openvdb::Coord& lo);
     void contractScalar(const double (&w)[3][3][kRow], int order, double* d) const;
     void contractAvx2(const double (&w)[3][3][kRow], int order, double* d) const;
-    /// The leaf holding a voxel, or the tile/background value there. Either way a z-run of
-    /// row (lx, ly) of the leaf starts at data + (((lx << 6) | (ly << 3)) & rowMask), and its
-    /// active bits are byte ((lx << 3 | ly) & (rowMask >> 3)) of activeBytes, so a tile reads
-    /// like a leaf: its one row and its one mask byte are the slot's own.
+    /// The leaf holding a voxel, or the tile/background value there. A leaf's z-run of row
+    /// (lx, ly) starts at data + ((lx << 6) | (ly << 3)), and its active bits are byte
+    /// (lx << 3 | ly) of activeBytes (nullptr: all active); a tile (data nullptr) reads as
+    /// its one row tileRow, with the mask byte tileActive, for every (lx, ly).
     struct LeafSlot {
         openvdb::Coord origin;
         const float* data = nullptr;
         const std::uint8_t* activeBytes = nullptr;
-        unsigned rowMask = 0;
         bool dense = false, valid = false;  // dense: every voxel active
         float tileRow[8] = {};
         std::uint8_t tileActive = 0;
@@ -203,7 +217,7 @@ private:
     Eigen::Matrix3d mJ;                         // d(index)/d(world)
     Eigen::Vector3d mIndexOffset;               // index = mJ * world + mIndexOffset
     double mGradientThreshold = 1e-9;
-    std::uint64_t mFetches = 0;
+    std::uint64_t mFetches = 0, mTableFetches = 0;
     openvdb::Coord mCachedLo{std::numeric_limits<int>::max()};
     bool mCubeAllActive = true;
     bool mCubeRangeValid = false;               // mCubeMin/Max describe the cached cube

@@ -527,6 +527,8 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
             Probe plain(*grid, fs);  // no table
             plain.visit([&](auto& p) { p.setVectorized(vectorized); });
             int mixed = 0;
+            const std::uint64_t tableFetches0 =
+                probe.visit([](auto& p) { return p.tableFetchCount(); });
             for (int i = 0; i < 600; ++i) {
                 const Eigen::Vector3d xi(u(rng), u(rng), 0.5 * u(rng) - 4.0);
                 const NaiveSample ref = naiveProbe(*grid, fs, xi);
@@ -562,6 +564,18 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
             // the points reached tiles, background and inactive voxels, and active content
             EXPECT_GT(mixed, 30);
             EXPECT_LT(mixed, 600 - 30);
+            // with the table and AVX2, footprints within leaves took the branch-free path
+            // (the rest the general one); without either, none did
+            const std::uint64_t tableFetches =
+                probe.visit([](auto& p) { return p.tableFetchCount(); }) - tableFetches0;
+            const bool fastPath = vectorized && withTable && ProbeT<4>::cpuHasAvx2Fma() &&
+                                  fs.support() > 2;
+            if (fastPath) {
+                EXPECT_GT(tableFetches, 100u);
+                EXPECT_LT(tableFetches, probe.visit([](auto& p) { return p.fetchCount(); }));
+            } else {
+                EXPECT_EQ(tableFetches, 0u);
+            }
         }
     }
 }
@@ -612,6 +626,21 @@ TEST(Probe, LeafTableHoldsTheLeavesOfItsGrid) {
     }
     EXPECT_GT(empty, 0u);
     EXPECT_EQ(table.find(openvdb::Coord(1 << 20)), nullptr);
+    // the strides step one leaf along x and y (z: 1), and the cells one leaf past the last
+    // leaves are entries without data
+    for (auto it = grid->tree().cbeginLeaf(); it; ++it) {
+        const openvdb::Coord o = it->origin();
+        const LeafTable::Entry* e = table.find(o);
+        EXPECT_EQ(e + table.strideX(), table.find(o.offsetBy(8, 0, 0)));
+        EXPECT_EQ(e + table.strideY(), table.find(o.offsetBy(0, 8, 0)));
+        EXPECT_EQ(e + 1, table.find(o.offsetBy(0, 0, 8)));
+        EXPECT_NE(e->maskBytes, nullptr);
+        EXPECT_EQ(e->maskBytes[8 * 3 + 5], e->activeBytes ? e->activeBytes[8 * 3 + 5] : 0xFF);
+    }
+    const openvdb::Coord past = (box.max() & ~7).offsetBy(8, 8, 8);
+    ASSERT_NE(table.find(past), nullptr);
+    EXPECT_EQ(table.find(past)->data, nullptr);
+    EXPECT_EQ(table.find(past.offsetBy(8, 0, 0)), nullptr);
 
     // two leaves 8000 voxels apart: a box of 10^3 x 1 x 1 cells for 2 leaves is too sparse
     openvdb::FloatGrid sparse(0.f);
