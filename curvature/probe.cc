@@ -317,8 +317,10 @@ namespace {
 /// The S x S z-rows of a footprint whose leaves are data[ix][iy][iz] (the same leaf twice
 /// along an axis the footprint does not cross), as doubles into cube ([x][y][z], rows of KR
 /// doubles, lanes at or beyond S set to 0); @return the active bits of the rows, ANDed (bit
-/// z: voxel z of every row is active).
-template <int S, int KR, bool Dense>
+/// z: voxel z of every row is active). CrossZ: the rows run into the next leaf along z (for
+/// a raster-sorted list the same from one probe to the next, so the branch predicts well);
+/// without it a 4-wide row is a single load.
+template <int S, int KR, bool Dense, bool CrossZ>
 __attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
                                                        const float* const (&data)[2][2][2],
                                                        const std::uint8_t* const (&mask)[2][2][2],
@@ -336,10 +338,17 @@ __attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
         for (int y = 0; y < S; ++y) {
             const int iy = (by + y) >> 3, ly = (by + y) & 7;
             const unsigned row = unsigned((lx << 3) | ly);
+            double* dst = cube + (x * S + y) * KR;
+            if constexpr (KR == 4 && !CrossZ) {
+                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm_loadu_ps(data[ix][iy][0] + (row << 3) + z0)));
+                if constexpr (!Dense) {
+                    active &= unsigned(mask[ix][iy][0][row]) >> z0;
+                }
+                continue;
+            }
             const __m256 a = _mm256_loadu_ps(data[ix][iy][0] + (row << 3));
             const __m256 b = _mm256_loadu_ps(data[ix][iy][1] + (row << 3));
             __m256 v = _mm256_permutevar8x32_ps(_mm256_blendv_ps(b, a, fromA), perm);
-            double* dst = cube + (x * S + y) * KR;
             if constexpr (KR == 4) {
                 _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
             } else {
@@ -389,8 +398,10 @@ bool ProbeT<S>::fetchFromTable(const openvdb::Coord& lo) {
         if (missing) return false;  // a tile or the background: the general path
         constexpr unsigned kFull = (1u << S) - 1u;
         const unsigned active =
-            dense ? copyTableRows<S, kRow, true>(mCube, data, mask, bx, by, z0)
-                  : copyTableRows<S, kRow, false>(mCube, data, mask, bx, by, z0);
+            sz ? (dense ? copyTableRows<S, kRow, true, true>(mCube, data, mask, bx, by, z0)
+                        : copyTableRows<S, kRow, false, true>(mCube, data, mask, bx, by, z0))
+               : (dense ? copyTableRows<S, kRow, true, false>(mCube, data, mask, bx, by, z0)
+                        : copyTableRows<S, kRow, false, false>(mCube, data, mask, bx, by, z0));
         ++mFetches;
         ++mTableFetches;
         mCubeAllActive = (active & kFull) == kFull;
