@@ -149,7 +149,8 @@ LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
     }
     std::size_t cells = 1;
     for (int a = 0; a < 3; ++a) {
-        // + 1: the empty layer past the last leaf (strideX())
+        // the cells the leaves span, and one more: the empty layer past the last leaf
+        // (LeafTable::strideX())
         const std::int64_t n = ((std::int64_t(hi[a]) - lo[a]) >> 3) + 2;
         if (n > std::int64_t(kMaxCells)) return;
         mDim[a] = unsigned(n);

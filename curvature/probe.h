@@ -47,9 +47,9 @@ struct Sample {
 /// third of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
 /// Immutable once built: build one per grid and share it among every probe of that grid
 /// (ProbeT::setLeafTable; measureTable does). The grid must outlive it and not change.
-/// No table is kept (empty()) when the box would have more than kMaxCells leaf cells, or
-/// fewer than one in kMinFill of them hold a leaf (sparse narrow bands of large scenes):
-/// probes then walk the tree as without one.
+/// No table is kept (empty()) when the box (with its empty layer, strideX()) would have more
+/// than kMaxCells leaf cells, or fewer than one in kMinFill of them hold a leaf (sparse narrow
+/// bands of large scenes): probes then walk the tree as without one.
 class LeafTable {
 public:
     /// A leaf's buffer and value mask.
@@ -81,7 +81,7 @@ public:
     }
     /// @brief Entries per leaf step along x and along y (along z: 1). The box ends with a
     /// layer of empty cells past its last leaf on each axis, so that the +x, +y and +z
-    /// neighbours of any entry find() returns are entries too (e + strideX() and so on).
+    /// neighbours of an entry that holds a leaf are entries too (e + strideX() and so on).
     std::size_t strideX() const { return std::size_t(mDim[1]) * mDim[2]; }
     std::size_t strideY() const { return mDim[2]; }
 
