@@ -14,7 +14,9 @@
 
 #include "curvature/util/math.h"
 
-#if defined(__SSE2__)
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <immintrin.h>
+#elif defined(__SSE2__)
 #include <emmintrin.h>
 #endif
 
@@ -232,10 +234,102 @@ void addTermsPlain(const float* c, unsigned lanes, const openvdb::Coord& ijk, co
     addTerms(c, lanes, ijk, f, sums);
 }
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define CF_AVX2 __attribute__((target("avx2"), always_inline)) inline
+CF_AVX2 __m256d ld(const float* q) { return _mm256_cvtps_pd(_mm_loadu_ps(q)); }  // exact
+CF_AVX2 __m256d set(double v) { return _mm256_set1_pd(v); }
+CF_AVX2 __m256d add(__m256d a, __m256d b) { return _mm256_add_pd(a, b); }
+CF_AVX2 __m256d sub(__m256d a, __m256d b) { return _mm256_sub_pd(a, b); }
+CF_AVX2 __m256d mul(__m256d a, __m256d b) { return _mm256_mul_pd(a, b); }
+/// 0.25 ((a - b) - c + d) over the four diagonal neighbours of c along strides s and t.
+CF_AVX2 __m256d cross(const float* c, int s, int t, __m256d quarter) {
+    return mul(quarter, add(sub(sub(ld(c + s + t), ld(c + s - t)), ld(c - s + t)), ld(c - s - t)));
+}
+/// to += term in the lanes of keep (+0 elsewhere, which leaves a sum's bits alone).
+CF_AVX2 void accumulate(V4& to, __m256d term, __m256d keep) {
+    __m256d a;
+    std::memcpy(&a, &to, sizeof a);
+    a = add(a, _mm256_and_pd(term, keep));
+    std::memcpy(&to, &a, sizeof a);
+}
+#undef CF_AVX2
+
+/// addTerms in AVX2 intrinsics: every lane the same double operations in the same order (no
+/// FMA), so the same bits as addTermsPlain (tested). Written out because GCC lowers the
+/// generic vectors' float-to-double loads to two half conversions and an insert each, and the
+/// square roots to four scalar ones: about 400 instructions per call, against ~250 here.
 __attribute__((target("avx2"))) void addTermsAvx2(const float* c, unsigned lanes,
                                                   const openvdb::Coord& ijk, const Frame& f,
                                                   Sums4& sums) {
-    addTerms(c, lanes, ijk, f, sums);
+    if (!f.linear) {  // a frustum map: the transform per voxel, the generic code
+        addTerms(c, lanes, ijk, f, sums);
+        return;
+    }
+    constexpr int X = PaddedLeaf::kStrideX, Y = PaddedLeaf::kStrideY;
+    const __m256d half = set(0.5), two = set(2.0), quarter = set(0.25), zero = _mm256_setzero_pd();
+    const __m256d p = ld(c);
+    const __m256d xm = ld(c - X), xp = ld(c + X), ym = ld(c - Y), yp = ld(c + Y);
+    const __m256d zm = ld(c - 1), zp = ld(c + 1);
+    const __m256d d0 = mul(half, sub(xp, xm)), d1 = mul(half, sub(yp, ym)),
+                  d2 = mul(half, sub(zp, zm));
+    const __m256d p2 = mul(two, p);
+    const __m256d hxx = add(sub(xp, p2), xm), hyy = add(sub(yp, p2), ym), hzz = add(sub(zp, p2), zm);
+    const __m256d hxy = cross(c, X, Y, quarter), hxz = cross(c, X, 1, quarter),
+                  hyz = cross(c, Y, 1, quarter);
+    const __m256d g2 = add(add(mul(d0, d0), mul(d1, d1)), mul(d2, d2));
+    const __m256d gHg =
+        add(add(mul(d0, add(add(mul(hxx, d0), mul(hxy, d1)), mul(hxz, d2))),
+                mul(d1, add(add(mul(hxy, d0), mul(hyy, d1)), mul(hyz, d2)))),
+            mul(d2, add(add(mul(hxz, d0), mul(hyz, d1)), mul(hzz, d2))));
+    const __m256d a0 = sub(mul(hyy, hzz), mul(hyz, hyz)), a1 = sub(mul(hxx, hzz), mul(hxz, hxz)),
+                  a2 = sub(mul(hxx, hyy), mul(hxy, hxy)), a3 = sub(mul(hxz, hyz), mul(hxy, hzz)),
+                  a4 = sub(mul(hxy, hyz), mul(hxz, hyy)), a5 = sub(mul(hxy, hxz), mul(hxx, hyz));
+    const __m256d gAg =
+        add(add(add(mul(mul(a0, d0), d0), mul(mul(a1, d1), d1)), mul(mul(a2, d2), d2)),
+            mul(two, add(add(mul(mul(a3, d0), d1), mul(mul(a4, d0), d2)), mul(mul(a5, d1), d2))));
+    const __m256d len = _mm256_sqrt_pd(g2), invDx = set(f.invDx);
+    const __m256d kappa =
+        mul(_mm256_div_pd(sub(mul(g2, add(add(hxx, hyy), hzz)), gHg), mul(g2, len)), invDx);
+    const __m256d gauss = mul(mul(_mm256_div_pd(gAg, mul(g2, g2)), invDx), invDx);
+    const __m256d t = sub(mul(kappa, kappa), mul(two, gauss));
+    // the smeared delta's weight: cosHalfRange, then its square
+    const __m256d v = mul(p, set(f.halfPiOverEps)), u = mul(v, v);
+    constexpr double k[11] = {-1.0 / 1124000727777607680000.0, 1.0 / 2432902008176640000.0,
+                              -1.0 / 6402373705728000.0,      1.0 / 20922789888000.0,
+                              -1.0 / 87178291200.0,           1.0 / 479001600.0,
+                              -1.0 / 3628800.0,               1.0 / 40320.0,
+                              -1.0 / 720.0,                   1.0 / 24.0,
+                              -0.5};
+    __m256d r = add(mul(u, set(k[0])), set(k[1]));
+    for (int i = 2; i < 11; ++i) r = add(mul(r, u), set(k[i]));
+    const __m256d cw = add(mul(r, u), set(1.0));
+    const __m256d w = mul(mul(cw, cw), set(f.dx3OverEps));
+
+    const __m256d gn = mul(len, invDx);  // |grad phi|, world units
+    const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
+    const __m256d inLanes = _mm256_castsi256_pd(
+        _mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(lanes), bit), bit));
+    // x - x is 0 exactly when x is finite
+    const __m256d use = _mm256_and_pd(_mm256_and_pd(inLanes, _mm256_cmp_pd(g2, zero, _CMP_GT_OQ)),
+                                      _mm256_cmp_pd(sub(gn, gn), zero, _CMP_EQ_OQ));
+    const __m256d kT2 = _mm256_and_pd(t, _mm256_cmp_pd(t, zero, _CMP_GT_OQ));  // NaN gives 0
+    const __m256d finite = _mm256_cmp_pd(sub(kT2, kT2), zero, _CMP_EQ_OQ);
+    if (_mm256_movemask_pd(_mm256_andnot_pd(finite, use))) sums.finite = false;
+    const __m256d keep = _mm256_and_pd(use, finite);
+    const __m256d z = _mm256_setr_pd(double(ijk.z()), double(ijk.z() + 1), double(ijk.z() + 2),
+                                     double(ijk.z() + 3));
+    const double x = ijk.x(), y = ijk.y();
+    __m256d xw[3];
+    for (int a = 0; a < 3; ++a) {  // the row-vector convention of Mat4d::transform
+        xw[a] = add(add(set(x * f.toWorld(0, a) + y * f.toWorld(1, a)), mul(z, set(f.toWorld(2, a)))),
+                    set(f.toWorld(3, a)));
+    }
+    const __m256d xdotn =
+        add(add(mul(xw[0], mul(d0, invDx)), mul(xw[1], mul(d1, invDx))), mul(xw[2], mul(d2, invDx)));
+    const __m256d wgn = mul(w, gn);  // dA = delta |grad phi| dV
+    accumulate(sums.area, wgn, keep);
+    accumulate(sums.xdotn, mul(w, xdotn), keep);
+    accumulate(sums.energy, mul(wgn, kT2), keep);
+    accumulate(sums.kappa, mul(wgn, kappa), keep);
 }
 TermsFn termsFunction() {
     __builtin_cpu_init();
@@ -280,7 +374,7 @@ struct LeafSums {
 };
 }  // namespace
 
-SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
+SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded, bool vectorized) {
     using LeafManager = openvdb::tree::LeafManager<const openvdb::FloatTree>;
     LeafManager leafs(phi.tree());
     std::vector<LeafSums> sums(leafs.leafCount());
@@ -300,7 +394,8 @@ SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded) {
     frame.toWorld =
         frame.linear ? xform.baseMap()->getAffineMap()->getConstMat4() : openvdb::Mat4d::identity();
     frame.xform = &xform;
-    static const TermsFn terms = termsFunction();
+    static const TermsFn fastest = termsFunction();
+    const TermsFn terms = vectorized ? fastest : addTermsPlain;
     // For a float p, p < x (in double) exactly when p < the least float >= x.
     auto floatBound = [](double x) {
         float f = static_cast<float>(x);

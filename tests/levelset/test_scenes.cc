@@ -191,6 +191,12 @@ TEST(Measures, EqualTheVoxelByVoxelFormulasOnANoisyCreasedShape) {
             EXPECT_EQ(m.bandVoxels, ref.bandVoxels);
             EXPECT_EQ(m.interfaceVoxels, ref.interfaceVoxels);
             EXPECT_TRUE(m.finite);
+            // the AVX2 kernel (where the CPU has it) and the portable one: the same bits
+            const SurfaceMeasures plain = measureSurface(*grid, threaded, false);
+            EXPECT_EQ(m.area, plain.area) << band;
+            EXPECT_EQ(m.volume, plain.volume) << band;
+            EXPECT_EQ(m.energy, plain.energy) << band;
+            EXPECT_EQ(m.meanKappa, plain.meanKappa) << band;
         }
     }
 }
