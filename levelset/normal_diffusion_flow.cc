@@ -37,6 +37,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include "curvature/util/big_buffer.h"
 #include "curvature/util/cpu.h"
@@ -1128,6 +1129,107 @@ void compactCurvature(const FlatBand& band, const InnerBand& inner, const InnerR
     });
 }
 
+/// The refit's update of phi on the inner band (step 3), with its change statistics.
+struct Refit {
+    const std::int32_t* full;  ///< InnerBand::full
+    float* phi;                ///< FlatBand::phi
+    float* const* value;       ///< FlatBand::value
+    const float *divNow, *divTarget, *normGrad;
+    const float *g, *kappaC;   ///< "aniso": the odd-even damping's terms; null: none
+    double dt, dx;
+};
+
+/// The refit for the inner voxels [b, e): phi += dt |grad phi| (div N0 - div N), plus
+/// g (kappa_c - div N0) within kRippleBand voxels of the interface ("aniso"), written to the
+/// flat band and the leaf buffers; the change (voxels) of the voxels with |phi| < dx goes
+/// into `bs`, added in voxel order.
+void refitScalar(const Refit& f, std::size_t b, std::size_t e, ChangeSums& bs) {
+    for (std::size_t k = b; k < e; ++k) {
+        const std::size_t i = std::size_t(f.full[k]);
+        const float p = f.phi[i];
+        double force = double(f.divNow[k]) - double(f.divTarget[k]);
+        if (f.g && std::abs(p) < kRippleBand * f.dx) {
+            // odd-even damping, near the interface, edge-stopped
+            force += double(f.g[k]) * (double(f.kappaC[k]) - double(f.divNow[k]));
+        }
+        const float inc = float(f.dt * double(f.normGrad[k]) * force);
+        const float q = p + inc;
+        f.phi[i] = q;
+        *f.value[i] = q;
+        if (!std::isfinite(q)) {
+            bs.finite = false;
+            continue;
+        }
+        if (std::abs(p) < f.dx) {
+            const double dv = inc / f.dx;
+            bs.sumSq += dv * dv;
+            bs.maxAbs = std::max(bs.maxAbs, std::abs(dv));
+            ++bs.count;
+        }
+    }
+}
+
+#if CURVFLOW_X86
+/// refitScalar four voxels at a time, for [b, e) with e - b a multiple of 4: the same double
+/// and float operations, the damping and the statistics' selection as masks instead of
+/// branches (a voxel left out of the sum adds +0, which leaves it as it is), the sum of
+/// squares still added voxel by voxel in order: the same bits (tested).
+__attribute__((target("avx2"))) void refitAvx2(const Refit& f, std::size_t b, std::size_t e,
+                                               ChangeSums& bs) {
+    const __m256d dt = _mm256_set1_pd(f.dt), dx = _mm256_set1_pd(f.dx),
+                  ripple = _mm256_set1_pd(kRippleBand * f.dx),
+                  absMask = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffffLL));
+    const __m128 absMaskF = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff)),
+                 maxF = _mm_set1_ps(std::numeric_limits<float>::max());
+    __m256d maxAbs = _mm256_set1_pd(bs.maxAbs);
+    double sumSq = bs.sumSq;
+    std::size_t count = bs.count;
+    for (std::size_t k = b; k < e; k += 4) {
+        const __m128i idx = _mm_loadu_si128(reinterpret_cast<const __m128i*>(f.full + k));
+        const __m128 pf = _mm_i32gather_ps(f.phi, idx, 4);
+        const __m256d p = _mm256_cvtps_pd(pf);
+        const __m256d now = _mm256_cvtps_pd(_mm_loadu_ps(f.divNow + k));
+        __m256d force = _mm256_sub_pd(now, _mm256_cvtps_pd(_mm_loadu_ps(f.divTarget + k)));
+        const __m256d absP = _mm256_and_pd(p, absMask);
+        if (f.g) {
+            const __m256d damp = _mm256_mul_pd(
+                _mm256_cvtps_pd(_mm_loadu_ps(f.g + k)),
+                _mm256_sub_pd(_mm256_cvtps_pd(_mm_loadu_ps(f.kappaC + k)), now));
+            force = _mm256_blendv_pd(force, _mm256_add_pd(force, damp),
+                                     _mm256_cmp_pd(absP, ripple, _CMP_LT_OQ));
+        }
+        const __m128 inc = _mm256_cvtpd_ps(_mm256_mul_pd(
+            _mm256_mul_pd(dt, _mm256_cvtps_pd(_mm_loadu_ps(f.normGrad + k))), force));
+        const __m128 q = _mm_add_ps(pf, inc);
+        alignas(16) float qs[4];
+        alignas(16) std::int32_t is[4];
+        _mm_store_ps(qs, q);
+        _mm_store_si128(reinterpret_cast<__m128i*>(is), idx);
+        for (int l = 0; l < 4; ++l) {
+            f.phi[is[l]] = qs[l];
+            *f.value[is[l]] = qs[l];
+        }
+        // finite: |q| <= FLT_MAX (false for NaN)
+        const __m128 finite = _mm_cmple_ps(_mm_and_ps(q, absMaskF), maxF);
+        if (_mm_movemask_ps(finite) != 0xf) bs.finite = false;
+        const __m256d use =
+            _mm256_and_pd(_mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_castps_si128(finite))),
+                          _mm256_cmp_pd(absP, dx, _CMP_LT_OQ));
+        const __m256d dv = _mm256_and_pd(_mm256_div_pd(_mm256_cvtps_pd(inc), dx), use);
+        maxAbs = _mm256_max_pd(maxAbs, _mm256_and_pd(dv, absMask));
+        alignas(32) double sq[4];
+        _mm256_store_pd(sq, _mm256_mul_pd(dv, dv));
+        sumSq = (((sumSq + sq[0]) + sq[1]) + sq[2]) + sq[3];
+        count += std::size_t(popcount64(unsigned(_mm256_movemask_pd(use))));
+    }
+    alignas(32) double m[4];
+    _mm256_store_pd(m, maxAbs);
+    bs.maxAbs = std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+    bs.sumSq = sumSq;
+    bs.count = count;
+}
+#endif
+
 class NormalDiffusionFlow final : public Evolver {
 public:
     NormalDiffusionFlow(openvdb::FloatGrid::Ptr phi, const EvolverParams& p, bool anisotropic)
@@ -1240,31 +1342,20 @@ protected:
             // (fixed blocks), added in block order: the same sums on any thread count.
             const std::size_t nBlocks = (mInner.size() + kBlock - 1) / kBlock;
             mBlockSums.assign(nBlocks, ChangeSums{});
+            const Refit refit{mInner.full.data(), mBand.phi.data(), mBand.value.data(),
+                              mDivNow.data(), mDivTarget.data(), mNormGrad.data(),
+                              mAnisotropic ? mG.data() : nullptr,
+                              mAnisotropic ? mKappaC.data() : nullptr, dt, dx};
             forEachBlock(mInner.size(), threaded, [&](std::size_t b, std::size_t e) {
                 ChangeSums& bs = mBlockSums[b / kBlock];
-                for (std::size_t k = b; k < e; ++k) {
-                    const std::size_t i = std::size_t(mInner.full[k]);
-                    const float p = mBand.phi[i];
-                    double force = double(mDivNow[k]) - double(mDivTarget[k]);
-                    if (mAnisotropic && std::abs(p) < kRippleBand * dx) {
-                        // odd-even damping, near the interface, edge-stopped
-                        force += double(mG[k]) * (double(mKappaC[k]) - double(mDivNow[k]));
-                    }
-                    const float inc = float(dt * double(mNormGrad[k]) * force);
-                    const float q = p + inc;
-                    mBand.phi[i] = q;
-                    *mBand.value[i] = q;
-                    if (!std::isfinite(q)) {
-                        bs.finite = false;
-                        continue;
-                    }
-                    if (std::abs(p) < dx) {
-                        const double dv = inc / dx;
-                        bs.sumSq += dv * dv;
-                        bs.maxAbs = std::max(bs.maxAbs, std::abs(dv));
-                        ++bs.count;
-                    }
+#if CURVFLOW_X86
+                if (mVectorized) {
+                    const std::size_t e4 = b + (e - b) / 4 * 4;
+                    refitAvx2(refit, b, e4, bs);
+                    b = e4;  // the last voxels one at a time
                 }
+#endif
+                refitScalar(refit, b, e, bs);
             });
             ChangeSums c;
             for (const ChangeSums& bs : mBlockSums) {
