@@ -503,36 +503,42 @@ void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, boo
     });
 }
 
+/// The weights of one explicit sub-step at a voxel from its six face conductances g_f
+/// (-x .. +z; +0 across a face whose neighbour is not an inner voxel): w_f = dt g_f, and
+/// w_c = 1 - dt (g_0 + ... + g_5), so that N + dt sum_f g_f (N_f - N) = w_c N + sum_f w_f N_f.
+inline void diffusionWeights(const float (&gf)[6], float (&w)[7]) {
+    float sum = 0.f;
+    for (int f = 0; f < 6; ++f) {
+        w[1 + f] = kNormalDt * gf[f];
+        sum += gf[f];
+    }
+    w[0] = 1.f - kNormalDt * sum;
+}
+
 /// One explicit sub-step of dN/dt = div(g grad N) for inner voxels [b, e), renormalising
-/// N to unit length: N' = (N + dt F) / |N + dt F| with F = sum over faces of
-/// g_f (N_j - N) (iso: g_f = 1, F = sum N_j - 6 N; aniso: g_f = (g_i + g_j) / 2).
-/// Scalar reference of diffuseRowsAvx2, which computes the same roundings.
+/// N to unit length: N' = M / |M| with M = N + dt sum over faces of g_f (N_j - N), as
+/// ((+0 + w_c N) + w_0 N_0) + ... + w_5 N_5 (diffusionWeights; iso: g_f = 1, aniso:
+/// g_f = (g_i + g_j) / 2; g_f = +0 where the neighbour is missing). The sum starts at +0 and so
+/// is never -0: a missing neighbour's term, +-0, leaves its bits as they are. Scalar reference
+/// of diffuseRowsAvx2, which computes the same roundings.
 void diffuseStep(const InnerBand& inner, const float* g, const NormalField& n, NormalField& out,
                  std::size_t b, std::size_t e) {
     const float *nx = n.x.data(), *ny = n.y.data(), *nz = n.z.data();
     for (std::size_t i = b; i < e; ++i) {
         const float cx = nx[i], cy = ny[i], cz = nz[i];
-        float fx = 0.f, fy = 0.f, fz = 0.f;
-        if (!g) {
-            for (std::size_t f = 0; f < 6; ++f) {
-                const std::int32_t j = inner.nb[f][i];
-                fx += nx[j];
-                fy += ny[j];
-                fz += nz[j];
-            }
-            fx -= 6.f * cx;
-            fy -= 6.f * cy;
-            fz -= 6.f * cz;
-        } else {
-            for (std::size_t f = 0; f < 6; ++f) {
-                const std::int32_t j = inner.nb[f][i];
-                const float gf = 0.5f * (g[i] + g[j]);
-                fx += gf * (nx[j] - cx);
-                fy += gf * (ny[j] - cy);
-                fz += gf * (nz[j] - cz);
-            }
+        float gf[6], w[7];
+        for (std::size_t f = 0; f < 6; ++f) {
+            const std::int32_t j = inner.nb[f][i];
+            gf[f] = j == std::int32_t(i) ? 0.f : g ? 0.5f * (g[i] + g[j]) : 1.f;
         }
-        const float x = cx + kNormalDt * fx, y = cy + kNormalDt * fy, z = cz + kNormalDt * fz;
+        diffusionWeights(gf, w);
+        float x = 0.f + w[0] * cx, y = 0.f + w[0] * cy, z = 0.f + w[0] * cz;
+        for (std::size_t f = 0; f < 6; ++f) {
+            const std::int32_t j = inner.nb[f][i];
+            x += w[1 + f] * nx[j];
+            y += w[1 + f] * ny[j];
+            z += w[1 + f] * nz[j];
+        }
         const float len2 = x * x + y * y + z * z;
         const bool ok = len2 > 0.f;
         const float inv = ok ? 1.f / std::sqrt(len2) : 1.f;
@@ -579,89 +585,79 @@ __attribute__((target("avx2"))) inline void rowNeighbours(const float* field, __
     nbv[5] = _mm256_blendv_ps(c, v, mask[5]);
 }
 
-/// The face conductances of rows [b, e): (g_i + g_j) / 2 for the six faces (-x .. +z), and
-/// +0 where the neighbour is not an inner voxel; 48 floats per row. g is fixed while the
-/// normals diffuse, so the sub-steps load these instead, and a missing neighbour needs no
-/// blend: its term is +0 times a finite difference, a +-0 that leaves the running sum's bits
-/// as they are (the sum starts at +0 and can never become -0), which is the scalar kernel's
-/// g_f (N_i - N_i) = +0.
-__attribute__((target("avx2"))) void faceConductancesAvx2(const InnerRows& rows, const float* g,
+/// diffusionWeights for rows [b, e), 56 floats per row: w_c, then w_0 .. w_5, eight lanes
+/// each. g (row layout) null: iso, g_f = 1; else g_f = (g_i + g_j) / 2. g_f = +0 where the
+/// neighbour is not an inner voxel. The weights are fixed while the normals diffuse.
+__attribute__((target("avx2"))) void diffusionWeightsAvx2(const InnerRows& rows, const float* g,
                                                           float* out, std::size_t b, std::size_t e) {
-    const __m256 half = _mm256_set1_ps(0.5f);
+    const __m256 half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.f),
+                 dt = _mm256_set1_ps(kNormalDt);
     for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
         std::int32_t q[6];
-        __m256 mask[6];
+        __m256 mask[6], gf[6];
         rowFaces(rows, r, q, mask);
-        const __m256 gi = _mm256_loadu_ps(g + 8 * r);
-        __m256 gn[6];
-        rowNeighbours(g, gi, q, mask, gn);
-        for (int f = 0; f < 6; ++f) {
-            const __m256 gf = _mm256_mul_ps(half, _mm256_add_ps(gi, gn[f]));
-            _mm256_storeu_ps(out + 48 * r + 8 * f, _mm256_and_ps(gf, mask[f]));
+        if (g) {
+            const __m256 gi = _mm256_loadu_ps(g + 8 * r);
+            __m256 gn[6];
+            rowNeighbours(g, gi, q, mask, gn);
+            for (int f = 0; f < 6; ++f) gf[f] = _mm256_and_ps(_mm256_mul_ps(half, _mm256_add_ps(gi, gn[f])), mask[f]);
+        } else {
+            for (int f = 0; f < 6; ++f) gf[f] = _mm256_and_ps(one, mask[f]);
         }
+        float* w = out + 56 * r;
+        __m256 sum = _mm256_setzero_ps();
+        for (int f = 0; f < 6; ++f) {
+            _mm256_storeu_ps(w + 8 * (1 + f), _mm256_mul_ps(dt, gf[f]));
+            sum = _mm256_add_ps(sum, gf[f]);
+        }
+        _mm256_storeu_ps(w, _mm256_sub_ps(one, _mm256_mul_ps(dt, sum)));
     }
 }
 
 /// diffuseStep for the rows [b, e) of `rows`, eight voxels at a time, with each face's
-/// neighbours loaded as one row (no gathers). Fields are in row layout (8 floats per row);
-/// `faceG` (if not null) holds faceConductancesAvx2's 48 floats per row (null: isotropic).
-/// The same operations in the same order as diffuseStep and no FMA: the same bits (tested).
-__attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, const float* faceG,
+/// neighbours loaded as one row (no gathers) and diffusionWeightsAvx2's weights. Fields are
+/// in row layout (8 floats per row). A missing neighbour reads some finite value (the empty
+/// row 0, a lane that is not an inner voxel, or the row itself along z) times its weight +0:
+/// no blend is needed. The same operations in the same order as diffuseStep and no FMA: the
+/// same bits (tested).
+__attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, const float* weights,
                                                      const NormalField& n, NormalField& out,
                                                      std::size_t b, std::size_t e) {
     const float* in[3] = {n.x.data(), n.y.data(), n.z.data()};
     float* to[3] = {out.x.data(), out.y.data(), out.z.data()};
-    const __m256 dt = _mm256_set1_ps(kNormalDt), six = _mm256_set1_ps(6.f),
-                 one = _mm256_set1_ps(1.f), zero = _mm256_setzero_ps();
+    const __m256 one = _mm256_set1_ps(1.f), zero = _mm256_setzero_ps();
     const __m256i down = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6),
                   up = _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7);
     for (std::size_t r = std::max<std::size_t>(b, 1); r < e; ++r) {
         const unsigned own = rows.lanes[r];
         std::int32_t q[6];
-        __m256 c[3], flux[3];
-        for (int k = 0; k < 3; ++k) c[k] = _mm256_loadu_ps(in[k] + 8 * r);
-        if (!faceG) {
-            __m256 mask[6];
-            rowFaces(rows, r, q, mask);
-            for (int k = 0; k < 3; ++k) {
-                __m256 nbv[6];
-                rowNeighbours(in[k], c[k], q, mask, nbv);
-                __m256 sum = zero;
-                for (int f = 0; f < 6; ++f) sum = _mm256_add_ps(sum, nbv[f]);
-                flux[k] = _mm256_sub_ps(sum, _mm256_mul_ps(six, c[k]));
-            }
-        } else {
-            // the face conductances, +0 across missing neighbours (faceConductancesAvx2)
-            for (int f = 0; f < 6; ++f) q[f] = rows.nb[std::size_t(f)][r];
-            const float* gr = faceG + 48 * r;
-            __m256 gf[6];
-            for (int f = 0; f < 6; ++f) gf[f] = _mm256_loadu_ps(gr + 8 * f);
-            for (int k = 0; k < 3; ++k) {
-                const float* field = in[k];
-                __m256 nbv[6];
-                for (int f = 0; f < 4; ++f) nbv[f] = _mm256_loadu_ps(field + 8 * std::size_t(q[f]));
-                nbv[4] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], down),
-                                         _mm256_set1_ps(field[8 * std::size_t(q[4]) + 7]), 0x01);
-                nbv[5] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], up),
-                                         _mm256_set1_ps(field[8 * std::size_t(q[5])]), 0x80);
-                __m256 sum = zero;
-                for (int f = 0; f < 6; ++f) {
-                    sum = _mm256_add_ps(sum, _mm256_mul_ps(gf[f], _mm256_sub_ps(nbv[f], c[k])));
-                }
-                flux[k] = sum;
-            }
+        for (int f = 0; f < 6; ++f) q[f] = rows.nb[std::size_t(f)][r];
+        const float* wr = weights + 56 * r;
+        __m256 w[7];
+        for (int f = 0; f < 7; ++f) w[f] = _mm256_loadu_ps(wr + 8 * f);
+        __m256 c[3], m[3];
+        for (int k = 0; k < 3; ++k) {
+            const float* field = in[k];
+            c[k] = _mm256_loadu_ps(field + 8 * r);
+            __m256 nbv[6];
+            for (int f = 0; f < 4; ++f) nbv[f] = _mm256_loadu_ps(field + 8 * std::size_t(q[f]));
+            nbv[4] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], down),
+                                     _mm256_set1_ps(field[8 * std::size_t(q[4]) + 7]), 0x01);
+            nbv[5] = _mm256_blend_ps(_mm256_permutevar8x32_ps(c[k], up),
+                                     _mm256_set1_ps(field[8 * std::size_t(q[5])]), 0x80);
+            __m256 sum = _mm256_add_ps(zero, _mm256_mul_ps(w[0], c[k]));
+            for (int f = 0; f < 6; ++f) sum = _mm256_add_ps(sum, _mm256_mul_ps(w[1 + f], nbv[f]));
+            m[k] = sum;
         }
-        const __m256 x = _mm256_add_ps(c[0], _mm256_mul_ps(dt, flux[0])),
-                     y = _mm256_add_ps(c[1], _mm256_mul_ps(dt, flux[1])),
-                     z = _mm256_add_ps(c[2], _mm256_mul_ps(dt, flux[2]));
-        const __m256 len2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)),
-                                          _mm256_mul_ps(z, z));
-        // Lanes that are not inner voxels keep their value (they are never read as neighbours).
+        const __m256 len2 = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(m[0], m[0]), _mm256_mul_ps(m[1], m[1])), _mm256_mul_ps(m[2], m[2]));
+        // Lanes that are not inner voxels keep their value (finite: they are read as neighbours
+        // with weight +0).
         const __m256 ok = _mm256_and_ps(_mm256_cmp_ps(len2, zero, _CMP_GT_OQ), laneMask(own));
         const __m256 inv = _mm256_blendv_ps(one, _mm256_div_ps(one, _mm256_sqrt_ps(len2)), ok);
-        _mm256_storeu_ps(to[0] + 8 * r, _mm256_blendv_ps(c[0], _mm256_mul_ps(x, inv), ok));
-        _mm256_storeu_ps(to[1] + 8 * r, _mm256_blendv_ps(c[1], _mm256_mul_ps(y, inv), ok));
-        _mm256_storeu_ps(to[2] + 8 * r, _mm256_blendv_ps(c[2], _mm256_mul_ps(z, inv), ok));
+        for (int k = 0; k < 3; ++k) {
+            _mm256_storeu_ps(to[k] + 8 * r, _mm256_blendv_ps(c[k], _mm256_mul_ps(m[k], inv), ok));
+        }
     }
 }
 
@@ -800,17 +796,23 @@ void diffuseNormals(const InnerBand& inner, const BigVector<float>& g, int itera
 /// Fields of the row pipeline, in row layout (8 floats per row).
 struct RowScratch {
     NormalField n, regularised, next;
-    BigVector<float> g, div, faceG;
+    BigVector<float> g, div, weights;
 };
 
 #if CURVFLOW_X86
-/// `iterations` sub-steps of diffuseRowsAvx2 on `n` (row layout); faceG null: conductance 1.
-void diffuseRows(const InnerRows& rows, const float* faceG, int iterations, bool threaded,
-                 NormalField& n, NormalField& next) {
+/// `iterations` sub-steps of diffuseRowsAvx2 on `n` (row layout) with the weights of
+/// conductance g (row layout; null: 1), which go to `weights`.
+void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool threaded,
+                 BigVector<float>& weights, NormalField& n, NormalField& next) {
+    if (iterations <= 0) return;
     next.resize(n.size());
+    weights.resize(56 * rows.rows());
+    forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+        diffusionWeightsAvx2(rows, g, weights.data(), b, e);
+    });
     for (int iter = 0; iter < iterations; ++iter) {
         forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            diffuseRowsAvx2(rows, faceG, n, next, b, e);
+            diffuseRowsAvx2(rows, weights.data(), n, next, b, e);
         });
         std::swap(n, next);
     }
@@ -843,8 +845,8 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
     const float* gv = nullptr;
     if (anisotropic) {
         rs.regularised = rs.n;
-        diffuseRows(rows, nullptr, params.regularizationIterations, threaded, rs.regularised,
-                    rs.next);
+        diffuseRows(rows, nullptr, params.regularizationIterations, threaded, rs.weights,
+                    rs.regularised, rs.next);
         rs.g.resize(n8);
         const float inv2mu2 = float(1.0 / (2.0 * params.conductance * params.conductance));
         forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
@@ -855,14 +857,7 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
         gatherRows(rows, rs.g.data(), g.data(), threaded);
         gv = rs.g.data();
     }
-    if (gv) {
-        rs.faceG.resize(48 * rows.rows());
-        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            faceConductancesAvx2(rows, gv, rs.faceG.data(), b, e);
-        });
-        gv = rs.faceG.data();
-    }
-    diffuseRows(rows, gv, params.normalIterations, threaded, rs.n, rs.next);
+    diffuseRows(rows, gv, params.normalIterations, threaded, rs.weights, rs.n, rs.next);
     divergenceOf(rs.n, divTarget);
 }
 #endif
