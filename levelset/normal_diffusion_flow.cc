@@ -883,8 +883,16 @@ void conductance(const InnerBand& inner, const NormalField& normals, double mu, 
 }
 
 #if CURVFLOW_X86
+/// field[idx[0]], ..., field[idx[7]] by eight loads: on Zen 4 that is faster than
+/// _mm256_i32gather_ps (with gathers, 20 aniso iterations on the torus took ~2 % longer).
+__attribute__((target("avx2"), always_inline)) inline __m256 loadAt(const float* field,
+                                                                   const std::int32_t* idx) {
+    return _mm256_setr_ps(field[idx[0]], field[idx[1]], field[idx[2]], field[idx[3]],
+                          field[idx[4]], field[idx[5]], field[idx[6]], field[idx[7]]);
+}
+
 /// divergence() for the inner voxels [b, e), e - b a multiple of 8, eight at a time: the
-/// neighbour indices load as vectors (one array per face), the values as gathers. The same
+/// neighbour indices load as vectors (one array per face), the values one by one. The same
 /// float operations as InnerBand::axisDiff and in the same order: the same bits.
 __attribute__((target("avx2"))) void divergenceAvx2(const InnerBand& inner,
                                                     const NormalField& normals, float invDx,
@@ -900,8 +908,9 @@ __attribute__((target("avx2"))) void divergenceAvx2(const InnerBand& inner,
                 reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a)].data() + i));
             const __m256i p = _mm256_loadu_si256(
                 reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a + 1)].data() + i));
-            const __m256 diff = _mm256_sub_ps(_mm256_i32gather_ps(comp[a], p, 4),
-                                              _mm256_i32gather_ps(comp[a], m, 4));
+            const __m256 diff =
+                _mm256_sub_ps(loadAt(comp[a], inner.nb[std::size_t(2 * a + 1)].data() + i),
+                              loadAt(comp[a], inner.nb[std::size_t(2 * a)].data() + i));
             // central where both neighbours exist (neither is the voxel itself)
             const __m256 oneSided = _mm256_castsi256_ps(
                 _mm256_or_si256(_mm256_cmpeq_epi32(m, self), _mm256_cmpeq_epi32(p, self)));
@@ -1180,8 +1189,9 @@ __attribute__((target("avx2"))) void refitAvx2(const Refit& f, std::size_t b, st
     double sumSq = bs.sumSq;
     std::size_t count = bs.count;
     for (std::size_t k = b; k < e; k += 4) {
-        const __m128i idx = _mm_loadu_si128(reinterpret_cast<const __m128i*>(f.full + k));
-        const __m128 pf = _mm_i32gather_ps(f.phi, idx, 4);
+        // four loads, not a gather: with _mm_i32gather_ps 20 iterations took 5-6 % longer (Zen 4)
+        const std::int32_t* is = f.full + k;
+        const __m128 pf = _mm_setr_ps(f.phi[is[0]], f.phi[is[1]], f.phi[is[2]], f.phi[is[3]]);
         const __m256d p = _mm256_cvtps_pd(pf);
         const __m256d now = _mm256_cvtps_pd(_mm_loadu_ps(f.divNow + k));
         __m256d force = _mm256_sub_pd(now, _mm256_cvtps_pd(_mm_loadu_ps(f.divTarget + k)));
@@ -1197,9 +1207,7 @@ __attribute__((target("avx2"))) void refitAvx2(const Refit& f, std::size_t b, st
             _mm256_mul_pd(dt, _mm256_cvtps_pd(_mm_loadu_ps(f.normGrad + k))), force));
         const __m128 q = _mm_add_ps(pf, inc);
         alignas(16) float qs[4];
-        alignas(16) std::int32_t is[4];
         _mm_store_ps(qs, q);
-        _mm_store_si128(reinterpret_cast<__m128i*>(is), idx);
         for (int l = 0; l < 4; ++l) {
             f.phi[is[l]] = qs[l];
             *f.value[is[l]] = qs[l];
