@@ -285,7 +285,8 @@ struct InnerBand {
 
     std::size_t size() const { return full.size(); }
 
-    void select(const FlatBand& band, float limit, bool threaded) {
+    /// `neighbours` false: nb is left empty (the row pipeline does not read it).
+    void select(const FlatBand& band, float limit, bool threaded, bool neighbours = true) {
         innerOf.resize(band.size());
         full.resize(band.size());
         std::size_t count = 0;
@@ -296,6 +297,10 @@ struct InnerBand {
             count += in;
         }
         full.resize(count);
+        if (!neighbours) {
+            for (auto& face : nb) face.clear();
+            return;
+        }
         for (auto& face : nb) face.resize(full.size());
         forEachBlock(full.size(), threaded, [&](std::size_t b, std::size_t e) {
             for (std::size_t k = b; k < e; ++k) {
@@ -818,6 +823,28 @@ void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool thr
     }
 }
 
+/// div N (1/world units) of normals `n` in row layout, into `out` in the inner band's order
+/// (`div` is scratch): the same bits as divergence() on the same values.
+void divergenceRows(const InnerRows& rows, const NormalField& n, float invDx, bool threaded,
+                    BigVector<float>& div, BigVector<float>& out) {
+    div.resize(8 * rows.rows());
+    forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
+        conductanceAndDivergenceRows(rows, nullptr, 0.f, nullptr, &n, invDx, div.data(), b, e);
+    });
+    out.resize(std::size_t(rows.first.back()) + std::size_t(popcount64(rows.lanes.back())));
+    gatherRows(rows, div.data(), out.data(), threaded);
+}
+
+/// divergenceRows of normals in the inner band's order (scattered into rows in `rs.n`).
+void divergenceViaRows(const InnerRows& rows, const NormalField& n0, double dx, bool threaded,
+                       RowScratch& rs, BigVector<float>& out) {
+    rs.n.resize(8 * rows.rows());
+    scatterRows(rows, n0.x.data(), rs.n.x.data(), threaded);
+    scatterRows(rows, n0.y.data(), rs.n.y.data(), threaded);
+    scatterRows(rows, n0.z.data(), rs.n.z.data(), threaded);
+    divergenceRows(rows, rs.n, float(1.0 / dx), threaded, rs.div, out);
+}
+
 /// Step 2 and the divergences of step 3 on rows (the AVX2 pipeline): N0 is scattered into rows
 /// once; div N0 is taken there; "aniso" diffuses a copy isotropically (the regularisation) and
 /// measures its conductance g there; N is diffused (with g); div N is taken on the rows. Only
@@ -832,14 +859,9 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
     scatterRows(rows, n0.x.data(), rs.n.x.data(), threaded);
     scatterRows(rows, n0.y.data(), rs.n.y.data(), threaded);
     scatterRows(rows, n0.z.data(), rs.n.z.data(), threaded);
-    rs.div.resize(n8);
     const float invDx = float(1.0 / dx);
     auto divergenceOf = [&](const NormalField& n, BigVector<float>& out) {
-        forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            conductanceAndDivergenceRows(rows, nullptr, 0.f, nullptr, &n, invDx, rs.div.data(), b, e);
-        });
-        out.resize(count);
-        gatherRows(rows, rs.div.data(), out.data(), threaded);
+        divergenceRows(rows, n, invDx, threaded, rs.div, out);
     };
     divergenceOf(rs.n, divNow);
     const float* gv = nullptr;
@@ -882,59 +904,13 @@ void conductance(const InnerBand& inner, const NormalField& normals, double mu, 
     });
 }
 
-#if CURVFLOW_X86
-/// field[idx[0]], ..., field[idx[7]] by eight loads: on Zen 4 that is faster than
-/// _mm256_i32gather_ps (with gathers, 20 aniso iterations on the torus took ~2 % longer).
-__attribute__((target("avx2"), always_inline)) inline __m256 loadAt(const float* field,
-                                                                   const std::int32_t* idx) {
-    return _mm256_setr_ps(field[idx[0]], field[idx[1]], field[idx[2]], field[idx[3]],
-                          field[idx[4]], field[idx[5]], field[idx[6]], field[idx[7]]);
-}
-
-/// divergence() for the inner voxels [b, e), e - b a multiple of 8, eight at a time: the
-/// neighbour indices load as vectors (one array per face), the values one by one. The same
-/// float operations as InnerBand::axisDiff and in the same order: the same bits.
-__attribute__((target("avx2"))) void divergenceAvx2(const InnerBand& inner,
-                                                    const NormalField& normals, float invDx,
-                                                    float* div, std::size_t b, std::size_t e) {
-    const float* comp[3] = {normals.x.data(), normals.y.data(), normals.z.data()};
-    const __m256 half = _mm256_set1_ps(0.5f), scale = _mm256_set1_ps(invDx);
-    for (std::size_t i = b; i < e; i += 8) {
-        const __m256i self = _mm256_add_epi32(_mm256_set1_epi32(std::int32_t(i)),
-                                              _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-        __m256 d = _mm256_setzero_ps();
-        for (int a = 0; a < 3; ++a) {
-            const __m256i m = _mm256_loadu_si256(
-                reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a)].data() + i));
-            const __m256i p = _mm256_loadu_si256(
-                reinterpret_cast<const __m256i*>(inner.nb[std::size_t(2 * a + 1)].data() + i));
-            const __m256 diff =
-                _mm256_sub_ps(loadAt(comp[a], inner.nb[std::size_t(2 * a + 1)].data() + i),
-                              loadAt(comp[a], inner.nb[std::size_t(2 * a)].data() + i));
-            // central where both neighbours exist (neither is the voxel itself)
-            const __m256 oneSided = _mm256_castsi256_ps(
-                _mm256_or_si256(_mm256_cmpeq_epi32(m, self), _mm256_cmpeq_epi32(p, self)));
-            d = _mm256_add_ps(d, _mm256_blendv_ps(_mm256_mul_ps(diff, half), diff, oneSided));
-        }
-        _mm256_storeu_ps(div + i, _mm256_mul_ps(d, scale));
-    }
-}
-#endif
-
-/// div N (1/world units) by central differences.
+/// div N (1/world units) by central differences (the scalar path; the AVX2 path takes it on
+/// rows: divergenceRows).
 void divergence(const InnerBand& inner, const NormalField& normals, double dx, bool threaded,
-                bool vectorized, BigVector<float>& div) {
+                BigVector<float>& div) {
     div.resize(inner.size());
     const float invDx = float(1.0 / dx);
     forEachBlock(inner.size(), threaded, [&](std::size_t b, std::size_t e) {
-#if CURVFLOW_X86
-        if (vectorized) {
-            const std::size_t e8 = b + (e - b) / 8 * 8;
-            divergenceAvx2(inner, normals, invDx, div.data(), b, e8);
-            b = e8;  // the last voxels one at a time
-        }
-#endif
-        (void)vectorized;
         for (std::size_t i = b; i < e; ++i) {
             float d = 0.f;
             for (int a = 0; a < 3; ++a) {
@@ -1291,7 +1267,8 @@ protected:
         const bool process = rebuilt || processingScheduled();
         mLastIteration = mIteration;
         if (process) {
-            mInner.select(mBand, kInnerBand * float(dx), threaded);
+            // the row pipeline reads the inner band's neighbours from its rows instead
+            mInner.select(mBand, kInnerBand * float(dx), threaded, !mVectorized);
             mTargetIteration = mIteration;
         }
         const InnerRows* rows = nullptr;
@@ -1327,7 +1304,7 @@ protected:
                 conductance(mInner, mRegularised, mParams.conductance, threaded, mG);
             }
             diffuseNormals(mInner, mG, mParams.normalIterations, threaded, mNormals, mScratch);
-            divergence(mInner, mNormals, dx, threaded, mVectorized, mDivTarget);
+            divergence(mInner, mNormals, dx, threaded, mDivTarget);
         }
 
         // 3. Refit phi: dphi/dt = |grad phi| (div N0 - div N); outer band left to the tracker.
@@ -1336,7 +1313,16 @@ protected:
         bool finite = true;
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(mBand, mInner, dx, threaded, mVectorized, mN0, mNormGrad, rc);
-            if (r > 0 || !rows) divergence(mInner, mN0, dx, threaded, mVectorized, mDivNow);  // rows: done
+            if (r > 0 || !rows) {  // a processing step on rows has it already
+#if CURVFLOW_X86
+                if (mVectorized) {
+                    divergenceViaRows(mRows, mN0, dx, threaded, mRowScratch, mDivNow);
+                } else
+#endif
+                {
+                    divergence(mInner, mN0, dx, threaded, mDivNow);
+                }
+            }
             if (mAnisotropic) {
                 compactCurvature(mBand, mInner, mVectorized ? &mRows : nullptr, mCompact, dx,
                                  kRippleBand * dx, threaded, mKappaC);
