@@ -37,6 +37,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "curvature/util/big_buffer.h"
@@ -508,6 +509,29 @@ void computeNormals(const FlatBand& band, const InnerBand& inner, double dx, boo
     });
 }
 
+/// e^x for the conductance (x <= 0), in floats, by Cephes' expf: n = round(x log2 e),
+/// r = (x - n C1) - n C2 (C1 + C2 = ln 2), e^r by its degree-7 polynomial, times 2^n; 0 below
+/// -87.33654 (where 2^n would leave the normal floats). Within a few ulp of std::exp, and
+/// one formula for the scalar and the AVX2 path (expNonPositiveAvx2: the same bits), instead
+/// of std::exp lane by lane (a third of the conductance pass).
+constexpr float kExpLow = -87.33654f, kLog2e = 1.44269504088896341f, kExpC1 = 0.693359375f,
+                kExpC2 = -2.12194440e-4f;
+constexpr float kExpP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f,
+                            4.1665795894e-2f, 1.6666665459e-1f, 5.0000001201e-1f};
+inline float expNonPositive(float x) {
+    const bool under = !(x >= kExpLow);
+    const float xc = under ? kExpLow : x;
+    const float n = std::nearbyint(xc * kLog2e);
+    const float r = (xc - n * kExpC1) - n * kExpC2;
+    float p = kExpP[0];
+    for (int i = 1; i < 6; ++i) p = p * r + kExpP[i];
+    const float y = (p * (r * r) + r) + 1.f;
+    const std::uint32_t bits = std::uint32_t(std::int32_t(n) + 127) << 23;
+    float scale;
+    std::memcpy(&scale, &bits, sizeof scale);
+    return under ? 0.f : y * scale;
+}
+
 /// The weights of one explicit sub-step at a voxel from its six face conductances g_f
 /// (-x .. +z; +0 across a face whose neighbour is not an inner voxel): w_f = dt g_f, and
 /// w_c = 1 - dt (g_0 + ... + g_5), so that N + dt sum_f g_f (N_f - N) = w_c N + sum_f w_f N_f.
@@ -678,9 +702,27 @@ __attribute__((target("avx2"))) inline __m256 rowAxisDiff(const float* field, __
     return _mm256_blendv_ps(d, _mm256_mul_ps(d, _mm256_set1_ps(0.5f)), both);
 }
 
+/// expNonPositive, eight lanes: the same float operations in the same order.
+__attribute__((target("avx2"))) inline __m256 expNonPositiveAvx2(__m256 x) {
+    const __m256 low = _mm256_set1_ps(kExpLow);
+    const __m256 in = _mm256_cmp_ps(x, low, _CMP_GE_OQ);
+    const __m256 xc = _mm256_blendv_ps(low, x, in);
+    const __m256 n = _mm256_round_ps(_mm256_mul_ps(xc, _mm256_set1_ps(kLog2e)),
+                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    const __m256 r = _mm256_sub_ps(_mm256_sub_ps(xc, _mm256_mul_ps(n, _mm256_set1_ps(kExpC1))),
+                                   _mm256_mul_ps(n, _mm256_set1_ps(kExpC2)));
+    __m256 p = _mm256_set1_ps(kExpP[0]);
+    for (int i = 1; i < 6; ++i) p = _mm256_add_ps(_mm256_mul_ps(p, r), _mm256_set1_ps(kExpP[i]));
+    const __m256 y = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(p, _mm256_mul_ps(r, r)), r),
+                                   _mm256_set1_ps(1.f));
+    const __m256 scale = _mm256_castsi256_ps(_mm256_slli_epi32(
+        _mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23));
+    return _mm256_and_ps(_mm256_mul_ps(y, scale), in);
+}
+
 /// conductance() and divergence() on rows [b, e) of fields in row layout: g (if not null)
-/// from `reg`, div N (if not null) from `n`. The same float operations in the same order;
-/// std::exp lane by lane. Lanes that are not inner voxels get 0.
+/// from `reg`, div N (if not null) from `n`. The same float operations in the same order.
+/// Lanes that are not inner voxels get 0.
 __attribute__((target("avx2"))) void conductanceAndDivergenceRows(
     const InnerRows& rows, const NormalField* reg, float inv2mu2, float* g, const NormalField* n,
     float invDx, float* div, std::size_t b, std::size_t e) {
@@ -700,11 +742,9 @@ __attribute__((target("avx2"))) void conductanceAndDivergenceRows(
                     v2 = _mm256_add_ps(v2, _mm256_mul_ps(d, d));
                 }
             }
-            alignas(32) float t[8];
-            _mm256_store_ps(t, _mm256_mul_ps(_mm256_xor_ps(v2, _mm256_set1_ps(-0.f)),
-                                             _mm256_set1_ps(inv2mu2)));
-            for (float& x : t) x = std::exp(x);
-            _mm256_storeu_ps(g + 8 * r, _mm256_and_ps(_mm256_load_ps(t), own));
+            const __m256 x = _mm256_mul_ps(_mm256_xor_ps(v2, _mm256_set1_ps(-0.f)),
+                                           _mm256_set1_ps(inv2mu2));
+            _mm256_storeu_ps(g + 8 * r, _mm256_and_ps(expNonPositiveAvx2(x), own));
         }
         if (div) {
             const float* comp[3] = {n->x.data(), n->y.data(), n->z.data()};
@@ -800,7 +840,7 @@ void diffuseNormals(const InnerBand& inner, const BigVector<float>& g, int itera
 
 /// Fields of the row pipeline, in row layout (8 floats per row).
 struct RowScratch {
-    NormalField n, regularised, next;
+    NormalField n, next;
     BigVector<float> g, div, weights;
 };
 
@@ -855,10 +895,13 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
                         BigVector<float>& g, BigVector<float>& divTarget,
                         BigVector<float>& divNow) {
     const std::size_t n8 = 8 * rows.rows(), count = n0.size();
-    rs.n.resize(n8);
-    scatterRows(rows, n0.x.data(), rs.n.x.data(), threaded);
-    scatterRows(rows, n0.y.data(), rs.n.y.data(), threaded);
-    scatterRows(rows, n0.z.data(), rs.n.z.data(), threaded);
+    auto scatterN0 = [&] {
+        rs.n.resize(n8);
+        scatterRows(rows, n0.x.data(), rs.n.x.data(), threaded);
+        scatterRows(rows, n0.y.data(), rs.n.y.data(), threaded);
+        scatterRows(rows, n0.z.data(), rs.n.z.data(), threaded);
+    };
+    scatterN0();
     const float invDx = float(1.0 / dx);
     auto divergenceOf = [&](const NormalField& n, BigVector<float>& out) {
         divergenceRows(rows, n, invDx, threaded, rs.div, out);
@@ -866,18 +909,20 @@ void processNormalsRows(const InnerRows& rows, const NormalField& n0, bool aniso
     divergenceOf(rs.n, divNow);
     const float* gv = nullptr;
     if (anisotropic) {
-        rs.regularised = rs.n;
-        diffuseRows(rows, nullptr, params.regularizationIterations, threaded, rs.weights,
-                    rs.regularised, rs.next);
+        // the regularised copy in rs.n itself (N0 is scattered again below: cheaper than a
+        // third row-layout field of fresh memory)
+        diffuseRows(rows, nullptr, params.regularizationIterations, threaded, rs.weights, rs.n,
+                    rs.next);
         rs.g.resize(n8);
         const float inv2mu2 = float(1.0 / (2.0 * params.conductance * params.conductance));
         forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            conductanceAndDivergenceRows(rows, &rs.regularised, inv2mu2, rs.g.data(), nullptr,
-                                         0.f, nullptr, b, e);
+            conductanceAndDivergenceRows(rows, &rs.n, inv2mu2, rs.g.data(), nullptr, 0.f,
+                                         nullptr, b, e);
         });
         g.resize(count);
         gatherRows(rows, rs.g.data(), g.data(), threaded);
         gv = rs.g.data();
+        if (params.regularizationIterations > 0) scatterN0();
     }
     diffuseRows(rows, gv, params.normalIterations, threaded, rs.weights, rs.n, rs.next);
     divergenceOf(rs.n, divTarget);
@@ -899,7 +944,7 @@ void conductance(const InnerBand& inner, const NormalField& normals, double mu, 
                     v2 += d * d;
                 }
             }
-            g[i] = std::exp(-v2 * inv2mu2);
+            g[i] = expNonPositive(-v2 * inv2mu2);
         }
     });
 }
