@@ -614,9 +614,12 @@ __attribute__((target("avx2"))) inline void rowNeighbours(const float* field, __
     nbv[5] = _mm256_blendv_ps(c, v, mask[5]);
 }
 
-/// diffusionWeights for rows [b, e), 56 floats per row: w_c, then w_0 .. w_5, eight lanes
-/// each. g (row layout) null: iso, g_f = 1; else g_f = (g_i + g_j) / 2. g_f = +0 where the
-/// neighbour is not an inner voxel. The weights are fixed while the normals diffuse.
+/// diffusionWeights for rows [b, e), 32 floats per row, eight lanes each: w_c, then the +x, +y
+/// and +z faces' w_f. A face is shared by two voxels, so the -x, -y, -z weights of a row are
+/// the +x, +y, +z weights of the rows before it (diffuseRowsAvx2 loads them there), and row 0
+/// (the empty row) holds zeros. g (row layout) null: iso, g_f = 1; else g_f = (g_i + g_j) / 2.
+/// g_f = +0 where either voxel is not an inner voxel. The weights are fixed while the normals
+/// diffuse.
 __attribute__((target("avx2"))) void diffusionWeightsAvx2(const InnerRows& rows, const float* g,
                                                           float* out, std::size_t b, std::size_t e) {
     const __m256 half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.f),
@@ -625,21 +628,23 @@ __attribute__((target("avx2"))) void diffusionWeightsAvx2(const InnerRows& rows,
         std::int32_t q[6];
         __m256 mask[6], gf[6];
         rowFaces(rows, r, q, mask);
+        const __m256 own = laneMask(rows.lanes[r]);
         if (g) {
             const __m256 gi = _mm256_loadu_ps(g + 8 * r);
             __m256 gn[6];
             rowNeighbours(g, gi, q, mask, gn);
-            for (int f = 0; f < 6; ++f) gf[f] = _mm256_and_ps(_mm256_mul_ps(half, _mm256_add_ps(gi, gn[f])), mask[f]);
+            for (int f = 0; f < 6; ++f) {
+                gf[f] = _mm256_and_ps(_mm256_mul_ps(half, _mm256_add_ps(gi, gn[f])),
+                                      _mm256_and_ps(mask[f], own));
+            }
         } else {
-            for (int f = 0; f < 6; ++f) gf[f] = _mm256_and_ps(one, mask[f]);
+            for (int f = 0; f < 6; ++f) gf[f] = _mm256_and_ps(one, _mm256_and_ps(mask[f], own));
         }
-        float* w = out + 56 * r;
+        float* w = out + 32 * r;
         __m256 sum = _mm256_setzero_ps();
-        for (int f = 0; f < 6; ++f) {
-            _mm256_storeu_ps(w + 8 * (1 + f), _mm256_mul_ps(dt, gf[f]));
-            sum = _mm256_add_ps(sum, gf[f]);
-        }
+        for (int f = 0; f < 6; ++f) sum = _mm256_add_ps(sum, gf[f]);
         _mm256_storeu_ps(w, _mm256_sub_ps(one, _mm256_mul_ps(dt, sum)));
+        for (int a = 0; a < 3; ++a) _mm256_storeu_ps(w + 8 * (1 + a), _mm256_mul_ps(dt, gf[2 * a + 1]));
     }
 }
 
@@ -661,9 +666,17 @@ __attribute__((target("avx2"))) void diffuseRowsAvx2(const InnerRows& rows, cons
         const unsigned own = rows.lanes[r];
         std::int32_t q[6];
         for (int f = 0; f < 6; ++f) q[f] = rows.nb[std::size_t(f)][r];
-        const float* wr = weights + 56 * r;
+        // w_c, then the faces -x .. +z: each - face is the + face of the row before
+        const float* wr = weights + 32 * r;
         __m256 w[7];
-        for (int f = 0; f < 7; ++f) w[f] = _mm256_loadu_ps(wr + 8 * f);
+        w[0] = _mm256_loadu_ps(wr);
+        w[1] = _mm256_loadu_ps(weights + 32 * std::size_t(q[0]) + 8);
+        w[2] = _mm256_loadu_ps(wr + 8);
+        w[3] = _mm256_loadu_ps(weights + 32 * std::size_t(q[2]) + 16);
+        w[4] = _mm256_loadu_ps(wr + 16);
+        w[6] = _mm256_loadu_ps(wr + 24);
+        w[5] = _mm256_blend_ps(_mm256_permutevar8x32_ps(w[6], down),
+                               _mm256_set1_ps(weights[32 * std::size_t(q[4]) + 24 + 7]), 0x01);
         __m256 c[3], m[3];
         for (int k = 0; k < 3; ++k) {
             const float* field = in[k];
@@ -851,7 +864,8 @@ void diffuseRows(const InnerRows& rows, const float* g, int iterations, bool thr
                  BigVector<float>& weights, NormalField& n, NormalField& next) {
     if (iterations <= 0) return;
     next.resize(n.size());
-    weights.resize(56 * rows.rows());
+    weights.resize(32 * rows.rows());
+    std::fill(weights.begin(), weights.begin() + 32, 0.f);  // row 0: no faces
     forEachBlock(rows.rows(), threaded, [&](std::size_t b, std::size_t e) {
         diffusionWeightsAvx2(rows, g, weights.data(), b, e);
     });
