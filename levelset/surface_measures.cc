@@ -42,45 +42,68 @@ public:
             }
         }
         const openvdb::Coord origin = leaf.origin();
-        for (int ox = -1; ox <= 1; ++ox) {
-            for (int oy = -1; oy <= 1; ++oy) {
-                for (int oz = -1; oz <= 1; ++oz) {
-                    const int off = (ox != 0) + (oy != 0) + (oz != 0);
-                    if (off == 0 || off == 3) continue;  // the leaf itself; corners
-                    const int o[3] = {ox, oy, oz};
-                    const Leaf* other = acc.probeConstLeaf(origin.offsetBy(kDim * ox, kDim * oy, kDim * oz));
-                    const float tile = other ? 0.0f : acc.getValue(origin.offsetBy(kDim * ox, kDim * oy, kDim * oz));
-                    const float* data = other ? other->buffer().data() : nullptr;
-                    // per axis: padded coordinates [lo, hi) and the neighbour's local one
-                    int lo[3], hi[3];
-                    for (int a = 0; a < 3; ++a) {
-                        lo[a] = o[a] < 0 ? -1 : o[a] > 0 ? kDim : 0;
-                        hi[a] = o[a] == 0 ? kDim : lo[a] + 1;
-                    }
-                    for (int x = lo[0]; x < hi[0]; ++x) {
-                        for (int y = lo[1]; y < hi[1]; ++y) {
-                            const float* run = data ? data + (((x & 7) << 6) | ((y & 7) << 3)) : nullptr;
-                            if (oz == 0) {  // a whole run along z, contiguous on both sides
-                                float* dst = mData + index(x, y, 0);
-                                if (run) {
-                                    std::memcpy(dst, run, sizeof(float) * kDim);
-                                } else {
-                                    std::fill(dst, dst + kDim, tile);
-                                }
-                                continue;
-                            }
-                            mData[index(x, y, lo[2])] = run ? run[lo[2] & 7] : tile;
-                        }
-                    }
-                }
-            }
-        }
+        // the 6 face and 12 edge neighbours, each with its offsets known at compile time (a
+        // loop over the 27 offsets spent more on its index arithmetic than on the copies)
+        copyNeighbour<-1, 0, 0>(acc, origin);
+        copyNeighbour<1, 0, 0>(acc, origin);
+        copyNeighbour<0, -1, 0>(acc, origin);
+        copyNeighbour<0, 1, 0>(acc, origin);
+        copyNeighbour<0, 0, -1>(acc, origin);
+        copyNeighbour<0, 0, 1>(acc, origin);
+        copyNeighbour<-1, -1, 0>(acc, origin);
+        copyNeighbour<-1, 1, 0>(acc, origin);
+        copyNeighbour<1, -1, 0>(acc, origin);
+        copyNeighbour<1, 1, 0>(acc, origin);
+        copyNeighbour<-1, 0, -1>(acc, origin);
+        copyNeighbour<-1, 0, 1>(acc, origin);
+        copyNeighbour<1, 0, -1>(acc, origin);
+        copyNeighbour<1, 0, 1>(acc, origin);
+        copyNeighbour<0, -1, -1>(acc, origin);
+        copyNeighbour<0, -1, 1>(acc, origin);
+        copyNeighbour<0, 1, -1>(acc, origin);
+        copyNeighbour<0, 1, 1>(acc, origin);
     }
     /// Where the value at leaf-local x, y, z lives; x, y and z step by kStrideX, kStrideY, 1.
     const float* at(int x, int y, int z) const { return mData + index(x, y, z); }
     static constexpr int kStrideX = kSide * kSide, kStrideY = kSide;
 
 private:
+    /// The padded cells of the neighbour leaf at offset (OX, OY, OZ) (each -1, 0 or 1): its
+    /// face, edge or corner layer next to this leaf, or its tile value where it is no leaf.
+    template <int OX, int OY, int OZ, class AccT>
+    void copyNeighbour(AccT& acc, const openvdb::Coord& origin) {
+        const openvdb::Coord c = origin.offsetBy(kDim * OX, kDim * OY, kDim * OZ);
+        const Leaf* other = acc.probeConstLeaf(c);
+        // padded coordinates [lo, hi) per axis; the neighbour's own are these & 7
+        constexpr int xlo = OX < 0 ? -1 : OX > 0 ? kDim : 0, xhi = OX == 0 ? kDim : xlo + 1;
+        constexpr int ylo = OY < 0 ? -1 : OY > 0 ? kDim : 0, yhi = OY == 0 ? kDim : ylo + 1;
+        constexpr int zlo = OZ < 0 ? -1 : OZ > 0 ? kDim : 0;
+        if (other) {
+            const float* data = other->buffer().data();
+            for (int x = xlo; x < xhi; ++x) {
+                for (int y = ylo; y < yhi; ++y) {
+                    const float* run = data + (((x & 7) << 6) | ((y & 7) << 3));
+                    if constexpr (OZ == 0) {  // a whole run along z, contiguous on both sides
+                        std::memcpy(mData + index(x, y, 0), run, sizeof(float) * kDim);
+                    } else {
+                        mData[index(x, y, zlo)] = run[zlo & 7];
+                    }
+                }
+            }
+            return;
+        }
+        const float tile = acc.getValue(c);
+        for (int x = xlo; x < xhi; ++x) {
+            for (int y = ylo; y < yhi; ++y) {
+                if constexpr (OZ == 0) {
+                    std::fill(mData + index(x, y, 0), mData + index(x, y, 0) + kDim, tile);
+                } else {
+                    mData[index(x, y, zlo)] = tile;
+                }
+            }
+        }
+    }
+
     static_assert(Leaf::LOG2DIM == 3, "the index arithmetic assumes 8^3 leaves");
     static constexpr int index(int x, int y, int z) {
         return (x + 1) * kSide * kSide + (y + 1) * kSide + (z + 1);
