@@ -68,8 +68,9 @@ public:
     static constexpr int kStrideX = kSide * kSide, kStrideY = kSide;
 
 private:
-    /// The padded cells of the neighbour leaf at offset (OX, OY, OZ) (each -1, 0 or 1): its
-    /// face, edge or corner layer next to this leaf, or its tile value where it is no leaf.
+    /// The padded cells of the neighbour leaf at offset (OX, OY, OZ) (each -1, 0 or 1, at most
+    /// two nonzero): its face or edge layer next to this leaf, or its tile value where it is
+    /// no leaf.
     template <int OX, int OY, int OZ, class AccT>
     void copyNeighbour(AccT& acc, const openvdb::Coord& origin) {
         const openvdb::Coord c = origin.offsetBy(kDim * OX, kDim * OY, kDim * OZ);
