@@ -270,7 +270,8 @@ struct FlatBand {
         for (int a = 0; a < 3; ++a) {
             const std::int32_t m = v[std::size_t(2 * a)], p = v[std::size_t(2 * a + 1)];
             const double d = double(phi[std::size_t(p)]) - double(phi[std::size_t(m)]);
-            g[a] = (m != i && p != i) ? 0.5 * d : d;
+            // halved where both neighbours exist; a select, not a branch (x 1.0 is exact)
+            g[a] = ((m != i) & (p != i) ? 0.5 : 1.0) * d;
         }
         return g;
     }
@@ -421,7 +422,9 @@ void computeNormalsScalar(const FlatBand& band, const InnerBand& inner, double i
         }
         const double len = g.length();
         const bool ok = len > 0.0 && std::isfinite(len);
-        const Vec3f n = ok ? Vec3f(g / len) : Vec3f(0.f);
+        // one division, three products (computeNormalsAvx2: the same)
+        const double inv = 1.0 / len;
+        const Vec3f n = ok ? Vec3f(g * inv) : Vec3f(0.f);
         normals.x[k] = n[0];
         normals.y[k] = n[1];
         normals.z[k] = n[2];
@@ -480,8 +483,10 @@ __attribute__((target("avx2"))) void computeNormalsAvx2(const FlatBand& band,
         const __m256d ok = _mm256_and_pd(_mm256_cmp_pd(len, zero, _CMP_GT_OQ),
                                          _mm256_cmp_pd(len, inf, _CMP_LT_OQ));
         float* out[3] = {normals.x.data(), normals.y.data(), normals.z.data()};
+        // 1/|g| once: the divider is the bottleneck here (three divisions took a third of it)
+        const __m256d inv = _mm256_div_pd(_mm256_set1_pd(1.0), len);
         for (int a = 0; a < 3; ++a) {
-            _mm_storeu_ps(out[a] + k, _mm256_cvtpd_ps(_mm256_and_pd(_mm256_div_pd(g[a], len), ok)));
+            _mm_storeu_ps(out[a] + k, _mm256_cvtpd_ps(_mm256_and_pd(_mm256_mul_pd(g[a], inv), ok)));
         }
         _mm_storeu_ps(normGrad + k, _mm256_cvtpd_ps(_mm256_and_pd(_mm256_mul_pd(len, scale), ok)));
     }
