@@ -5,6 +5,7 @@
 #include <tbb/parallel_for.h>
 
 #include <cmath>
+#include <cstring>
 
 #include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
@@ -354,30 +355,45 @@ bool batchable(const MeasureSet& set) {
 
 }  // namespace
 
+namespace {
+/// The lanes one by one through evaluate() (sets or counts the vectors do not cover).
+void evaluateLanes(const SampleBlock& block, const MeasureSet& set, Inside inside,
+                   const Eigen::Vector3d& view, const EvaluateOptions& options,
+                   double* const* rows) {
+    for (int l = 0; l < block.count; ++l) {
+        const MeasureValues mv = evaluate(block.sample(l), set, inside, view, options);
+        double* row = rows[l];
+        for (Measure m : set.askedList()) {
+            const double* c = mv.components(m);
+            for (int k = 0, nc = componentCount(m); k < nc; ++k) *row++ = c[k];
+        }
+        *row = static_cast<double>(mv.flags);
+    }
+}
+}  // namespace
+
 void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Inside inside,
                   const Eigen::Vector3d& view, const EvaluateOptions& options,
                   double* const* rows) {
-    const std::vector<Measure>& asked = set.askedList();
-    if (count != 4 || !batchable(set)) {
-        for (int l = 0; l < count; ++l) {
-            const MeasureValues mv = evaluate(samples[l], set, inside, view, options);
-            double* row = rows[l];
-            for (Measure m : asked) {
-                const double* c = mv.components(m);
-                for (int k = 0, nc = componentCount(m); k < nc; ++k) *row++ = c[k];
-            }
-            *row = static_cast<double>(mv.flags);
-        }
+    for (int first = 0; first < count; first += SampleBlock::kLanes) {
+        SampleBlock block;
+        block.count = std::min(SampleBlock::kLanes, count - first);
+        for (int l = 0; l < block.count; ++l) block.set(l, samples[first + l]);
+        evaluateBlock(block, set, inside, view, options, rows + first);
+    }
+}
+
+void evaluateBlock(const SampleBlock& block, const MeasureSet& set, Inside inside,
+                   const Eigen::Vector3d& view, const EvaluateOptions& options,
+                   double* const* rows) {
+    if (block.count != SampleBlock::kLanes || !batchable(set)) {
+        evaluateLanes(block, set, inside, view, options, rows);
         return;
     }
+    static_assert(SampleBlock::kLanes == 4, "a block's lanes are one V4");
     V4 g[3], h[6];
-    for (int l = 0; l < 4; ++l) {
-        const Sample& sample = samples[l];
-        for (int i = 0; i < 3; ++i) g[i][l] = sample.gradient[i];
-        for (int i = 0; i < 3; ++i) {
-            for (int j = i; j < 3; ++j) h[kSym[i][j]][l] = sample.hessian(i, j);
-        }
-    }
+    for (int i = 0; i < 3; ++i) std::memcpy(&g[i], block.gradient[i], sizeof(V4));
+    for (int k = 0; k < 6; ++k) std::memcpy(&h[k], block.hessian[k], sizeof(V4));
     Core<V4> c;
     const double s = static_cast<double>(static_cast<int>(inside));
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
@@ -390,26 +406,32 @@ void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Insid
 #else
     curvatureCore4Plain(g, h, s, c);
 #endif
+    // the Hessian's lanes that are finite (evaluate() skips curvature elsewhere)
+    bool hessianFinite[4];
     for (int l = 0; l < 4; ++l) {
-        const Sample& sample = samples[l];
+        bool finite = true;
+        for (int k = 0; k < 6; ++k) finite &= std::isfinite(block.hessian[k][l]);
+        hessianFinite[l] = finite;
+    }
+    const std::vector<Measure>& asked = set.askedList();
+    for (int l = 0; l < 4; ++l) {
         const double gm = c.gm[l];
         const bool normalOk = gm > options.gradientThreshold && std::isfinite(gm);
-        const bool curvOk = normalOk && sample.hessian.allFinite();
+        const bool curvOk = normalOk && hessianFinite[l];
         const double k1 = curvOk ? c.k1[l] : 0.0, k2 = curvOk ? c.k2[l] : 0.0;
         double* row = rows[l];
         for (Measure m : asked) {
             switch (m) {
-                case Measure::Value: *row++ = sample.value; break;
+                case Measure::Value: *row++ = block.value[l]; break;
                 case Measure::Gradient:
-                    for (int i = 0; i < 3; ++i) *row++ = sample.gradient[i];
+                    for (int i = 0; i < 3; ++i) *row++ = block.gradient[i][l];
                     break;
                 case Measure::GradMag: *row++ = gm; break;
                 case Measure::Normal:
                     for (int i = 0; i < 3; ++i) *row++ = normalOk ? c.n[i][l] : 0.0;
                     break;
                 case Measure::Hessian:
-                    putSym(row, sample.hessian);
-                    row += 6;
+                    for (int k = 0; k < 6; ++k) *row++ = block.hessian[k][l];
                     break;
                 case Measure::GeometryTensor:
                     for (int k = 0; k < 6; ++k) *row++ = curvOk ? c.G[k][l] : 0.0;
@@ -424,7 +446,7 @@ void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Insid
                 default: *row++ = 0.0; break;  // not batchable: never reached
             }
         }
-        *row = static_cast<double>(sample.flags | (normalOk ? 0u : kSmallGradient));
+        *row = static_cast<double>(block.flags[l] | (normalOk ? 0u : kSmallGradient));
     }
 }
 

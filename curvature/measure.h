@@ -135,6 +135,10 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
 void evaluateRows(const Sample* samples, int count, const MeasureSet& set, Inside inside,
                   const Eigen::Vector3d& view, const EvaluateOptions& options,
                   double* const* rows);
+/// @brief evaluateRows of the block's lanes (block.count rows), bit for bit the same.
+void evaluateBlock(const SampleBlock& block, const MeasureSet& set, Inside inside,
+                   const Eigen::Vector3d& view, const EvaluateOptions& options,
+                   double* const* rows);
 
 /// @brief Probe and evaluate at many world points, in parallel (TBB; one probe per task), the
 /// results in the order of the points. Gradient threshold of options applies to probe and

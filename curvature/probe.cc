@@ -133,7 +133,11 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     affineOf(grid, A, t);
     mJ = A.inverse();
     mIndexOffset = -(mJ * t);
-    for (double& c : mCube) c = 0.0;  // the z-padding stays 0 for good
+    mJDiagonal = mJ(0, 1) == 0.0 && mJ(0, 2) == 0.0 && mJ(1, 0) == 0.0 && mJ(1, 2) == 0.0 &&
+                 mJ(2, 0) == 0.0 && mJ(2, 1) == 0.0;
+    for (auto& cube : mCubes) {
+        for (double& c : cube) c = 0.0;  // the z-padding stays 0 for good
+    }
 }
 
 LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
@@ -181,6 +185,21 @@ LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
             e.maskBytes = e.activeBytes;
         }
         mEntries[std::size_t(find(it->origin()) - mEntries.data())] = e;
+    }
+    // the neighbour bits: cells of the empty last layer (no leaf) keep 0 and are never read
+    const std::size_t sx = strideX(), sy = strideY();
+    for (unsigned i = 0; i + 1 < mDim[0]; ++i) {
+        for (unsigned j = 0; j + 1 < mDim[1]; ++j) {
+            for (unsigned k = 0; k + 1 < mDim[2]; ++k) {
+                Entry* e = &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
+                if (!e->data) continue;
+                for (unsigned o = 0; o < 8; ++o) {
+                    const Entry& n = e[(o & 1) * sx + ((o >> 1) & 1) * sy + ((o >> 2) & 1)];
+                    if (n.data) e->present |= std::uint8_t(1u << o);
+                    if (n.data && !n.activeBytes) e->dense |= std::uint8_t(1u << o);
+                }
+            }
+        }
     }
 }
 
@@ -241,7 +260,7 @@ __attribute__((always_inline)) inline bool ProbeT<S>::fetchRows(
         for (int y = 0; y < S; ++y) {
             const int iy = (by + y) >> 3, ly = (by + y) & 7;
             const unsigned row = static_cast<unsigned>((lx << 3) | ly);  // leaf row (lx, ly)
-            double* dst = mCube + (x * S + y) * kRow;
+            double* dst = mCubes[mCubeSlot] + (x * S + y) * kRow;
             const LeafSlot& a = *slots[ix][iy][0];
             const float* ra = a.data ? a.data + (row << 3) : a.tileRow;
             if constexpr (NZ < S) {
@@ -315,17 +334,16 @@ __attribute__((target("avx2"), flatten)) bool ProbeT<S>::fetchRowsAvx2(
 
 #if CF_PROBE_X86
 namespace {
-/// The S x S z-rows of a footprint whose leaves are data[ix][iy][iz] (the same leaf twice
-/// along an axis the footprint does not cross), as doubles into cube ([x][y][z], rows of KR
-/// doubles, lanes at or beyond S set to 0); @return the active bits of the rows, ANDed (bit
-/// z: voxel z of every row is active). CrossZ: the rows run into the next leaf along z (for
-/// a raster-sorted list the same from one probe to the next, so the branch predicts well);
-/// without it a 4-wide row is a single load.
+/// The S x S z-rows of a footprint whose first leaf is e0 (the leaf at +x is e0 + sx, at +y
+/// e0 + sy, at +z e0 + 1; sx or sy 0 along an axis the footprint does not cross), as doubles
+/// into cube ([x][y][z], rows of KR doubles, lanes at or beyond S set to 0); @return the
+/// active bits of the rows, ANDed (bit z: voxel z of every row is active). CrossZ: the rows
+/// run into the next leaf along z (for a raster-sorted list the same from one probe to the
+/// next, so the branch predicts well); without it a 4-wide row is a single load.
 template <int S, int KR, bool Dense, bool CrossZ>
-__attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
-                                                       const float* const (&data)[2][2][2],
-                                                       const std::uint8_t* const (&mask)[2][2][2],
-                                                       int bx, int by, int z0) {
+__attribute__((target("avx2"))) unsigned copyTableRows(double* cube, const LeafTable::Entry* e0,
+                                                       std::size_t sx, std::size_t sy, int bx,
+                                                       int by, int z0) {
     // Row (x, y): source lanes j >= z0 of the first leaf's z-run and j < z0 of the next
     // leaf's, then lane l <- source lane (z0 + l) & 7.
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
@@ -335,20 +353,23 @@ __attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
     const __m256 inS = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(S), lane));
     unsigned active = ~0u;
     for (int x = 0; x < S; ++x) {
-        const int ix = (bx + x) >> 3, lx = (bx + x) & 7;
+        const int lx = (bx + x) & 7;
+        const LeafTable::Entry* ex = e0 + std::size_t((bx + x) >> 3) * sx;
         for (int y = 0; y < S; ++y) {
-            const int iy = (by + y) >> 3, ly = (by + y) & 7;
+            const int ly = (by + y) & 7;
+            const LeafTable::Entry& ea = ex[std::size_t((by + y) >> 3) * sy];
             const unsigned row = unsigned((lx << 3) | ly);
             double* dst = cube + (x * S + y) * KR;
             if constexpr (KR == 4 && !CrossZ) {
-                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm_loadu_ps(data[ix][iy][0] + (row << 3) + z0)));
+                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm_loadu_ps(ea.data + (row << 3) + z0)));
                 if constexpr (!Dense) {
-                    active &= unsigned(mask[ix][iy][0][row]) >> z0;
+                    active &= unsigned(ea.maskBytes[row]) >> z0;
                 }
                 continue;
             }
-            const __m256 a = _mm256_loadu_ps(data[ix][iy][0] + (row << 3));
-            const __m256 b = _mm256_loadu_ps(data[ix][iy][1] + (row << 3));
+            const LeafTable::Entry& eb = (&ea)[CrossZ ? 1 : 0];
+            const __m256 a = _mm256_loadu_ps(ea.data + (row << 3));
+            const __m256 b = _mm256_loadu_ps(eb.data + (row << 3));
             __m256 v = _mm256_permutevar8x32_ps(_mm256_blendv_ps(b, a, fromA), perm);
             if constexpr (KR == 4) {
                 _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
@@ -358,8 +379,8 @@ __attribute__((target("avx2"))) unsigned copyTableRows(double* cube,
                 _mm256_store_pd(dst + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
             }
             if constexpr (!Dense) {
-                active &= (unsigned(mask[ix][iy][0][row]) >> z0) |
-                          (unsigned(mask[ix][iy][1][row]) << (8 - z0));
+                active &= (unsigned(ea.maskBytes[row]) >> z0) |
+                          (unsigned(eb.maskBytes[row]) << (8 - z0));
             }
         }
     }
@@ -373,36 +394,28 @@ template <int S>
 bool ProbeT<S>::fetchFromTable(const openvdb::Coord& lo) {
 #if CF_PROBE_X86
     if constexpr (kRow % 4 == 0) {
-        // e0 holds a leaf, so it is not in the empty layer past the box's last leaves, and
-        // e0 plus any of the strides below is still an entry of the table
         const LeafTable::Entry* e0 = mLeafTable->find(lo & ~7);
-        if (!e0 || !e0->data) return false;
+        if (!e0) return false;
         const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;
-        // the same leaf twice along an axis the footprint does not cross
-        const std::size_t sx = bx + S > 8 ? mLeafTable->strideX() : 0,
-                          sy = by + S > 8 ? mLeafTable->strideY() : 0, sz = z0 + S > 8 ? 1 : 0;
-        const float* data[2][2][2];
-        const std::uint8_t* mask[2][2][2];
-        bool missing = false, dense = true;
-        for (int ix = 0; ix < 2; ++ix) {
-            for (int iy = 0; iy < 2; ++iy) {
-                for (int iz = 0; iz < 2; ++iz) {
-                    const LeafTable::Entry& e =
-                        e0[std::size_t(ix) * sx + std::size_t(iy) * sy + std::size_t(iz) * sz];
-                    data[ix][iy][iz] = e.data;
-                    mask[ix][iy][iz] = e.maskBytes;
-                    missing |= e.data == nullptr;
-                    dense &= e.activeBytes == nullptr;
-                }
-            }
-        }
-        if (missing) return false;  // a tile or the background: the general path
+        const bool cx = bx + S > 8, cy = by + S > 8, cz = z0 + S > 8;  // crosses into the next leaf
+        // the offsets (dx | dy << 1 | dz << 2) of the leaves a footprint crossing `c` reaches
+        static constexpr std::uint8_t kReached[8] = {0x01, 0x03, 0x05, 0x0F,
+                                                     0x11, 0x33, 0x55, 0xFF};
+        const unsigned reached = kReached[unsigned(cx) | unsigned(cy) << 1 | unsigned(cz) << 2];
+        // a tile, the background or a cell past the table: the general path
+        if ((e0->present & reached) != reached) return false;
+        const bool dense = (e0->dense & reached) == reached;
+        // e0 holds a leaf, so it is not in the empty layer past the box's last leaves, and
+        // e0 plus any of these strides is still an entry of the table
+        // (masks, not branches: cx and cy are as good as random from one probe to the next)
+        const std::size_t sx = mLeafTable->strideX() & (std::size_t(0) - std::size_t(cx)),
+                          sy = mLeafTable->strideY() & (std::size_t(0) - std::size_t(cy));
         constexpr unsigned kFull = (1u << S) - 1u;
         const unsigned active =
-            sz ? (dense ? copyTableRows<S, kRow, true, true>(mCube, data, mask, bx, by, z0)
-                        : copyTableRows<S, kRow, false, true>(mCube, data, mask, bx, by, z0))
-               : (dense ? copyTableRows<S, kRow, true, false>(mCube, data, mask, bx, by, z0)
-                        : copyTableRows<S, kRow, false, false>(mCube, data, mask, bx, by, z0));
+            cz ? (dense ? copyTableRows<S, kRow, true, true>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0)
+                        : copyTableRows<S, kRow, false, true>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0))
+               : (dense ? copyTableRows<S, kRow, true, false>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0)
+                        : copyTableRows<S, kRow, false, false>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0));
         ++mFetches;
         ++mTableFetches;
         mCubeAllActive = (active & kFull) == kFull;
@@ -484,11 +497,12 @@ bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, doubl
     if (c != mCachedLo) fetch(c);
     flags = mCubeAllActive ? kProbeOk : kOutsideBand;
     if (!mCubeRangeValid) {
-        double m = mCube[0], M = mCube[0];
+        const double* cube = mCubes[mCubeSlot];
+        double m = cube[0], M = cube[0];
         bool nan = false;
         for (int r = 0; r < S * S; ++r) {
             for (int z = 0; z < S; ++z) {  // not the row's zero padding
-                const double v = mCube[r * kRow + z];
+                const double v = cube[r * kRow + z];
                 m = std::min(m, v);
                 M = std::max(M, v);
                 nan |= std::isnan(v);
@@ -513,14 +527,15 @@ enum : int { kF = 0, kFx, kFy, kFz, kFxx, kFxy, kFxz, kFyy, kFyz, kFzz, kDerivCo
 }  // namespace
 
 template <int S>
-void ProbeT<S>::contractScalar(const double (&w)[3][3][kRow], int order, double* d) const {
+void ProbeT<S>::contractScalar(const double* cube, const double (&w)[3][3][kRow], int order,
+                               double* d) const {
     const double* wx0 = w[0][0]; const double* wy0 = w[0][1]; const double* wz0 = w[0][2];
     if (order == 0) {
         double zy[S];  // contract z, then y, then x
         for (int x = 0; x < S; ++x) {
             double acc = 0.0;
             for (int y = 0; y < S; ++y) {
-                const double* c = mCube + (x * S + y) * kRow;
+                const double* c = cube + (x * S + y) * kRow;
                 double s = 0.0;
                 for (int z = 0; z < S; ++z) s += wz0[z] * c[z];
                 acc += wy0[y] * s;
@@ -539,7 +554,7 @@ void ProbeT<S>::contractScalar(const double (&w)[3][3][kRow], int order, double*
         for (int x = 0; x < S; ++x) {
             double a00 = 0, a10 = 0, a01 = 0;
             for (int y = 0; y < S; ++y) {
-                const double* c = mCube + (x * S + y) * kRow;
+                const double* c = cube + (x * S + y) * kRow;
                 double z0 = 0, z1 = 0;
                 for (int z = 0; z < S; ++z) {
                     z0 += wz0[z] * c[z];
@@ -566,7 +581,7 @@ void ProbeT<S>::contractScalar(const double (&w)[3][3][kRow], int order, double*
     for (int x = 0; x < S; ++x) {
         double a00 = 0, a10 = 0, a20 = 0, a01 = 0, a11 = 0, a02 = 0;
         for (int y = 0; y < S; ++y) {
-            const double* c = mCube + (x * S + y) * kRow;
+            const double* c = cube + (x * S + y) * kRow;
             double z0 = 0, z1 = 0, z2 = 0;
             for (int z = 0; z < S; ++z) {
                 z0 += wz0[z] * c[z];
@@ -714,86 +729,130 @@ __attribute__((target("avx2,fma"))) void contract(const double* cube,
 #endif
 
 template <int S>
-void ProbeT<S>::contractAvx2(const double (&w)[3][3][kRow], int order, double* d) const {
+void ProbeT<S>::contractAvx2(const double* cube, const double (&w)[3][3][kRow], int order,
+                             double* d) const {
 #if CF_PROBE_X86
     if constexpr (kRow % 4 == 0) {
         switch (order) {
-            case 0: simd::contract<S, kRow, 0>(mCube, w, d); return;
-            case 1: simd::contract<S, kRow, 1>(mCube, w, d); return;
-            default: simd::contract<S, kRow, 2>(mCube, w, d); return;
+            case 0: simd::contract<S, kRow, 0>(cube, w, d); return;
+            case 1: simd::contract<S, kRow, 1>(cube, w, d); return;
+            default: simd::contract<S, kRow, 2>(cube, w, d); return;
         }
     }
 #endif
-    contractScalar(w, order, d);
+    contractScalar(cube, w, order, d);
+}
+
+template <int S>
+void ProbeT<S>::contract(const double* cube, const double (&w)[3][3][kRow], int order,
+                         double* d) const {
+    if (mVectorized) {
+        contractAvx2(cube, w, order, d);
+    } else {
+        contractScalar(cube, w, order, d);
+    }
+}
+
+template <int S>
+bool ProbeT<S>::locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::Coord& lo) {
+    constexpr double kFar = 1e9;  // beyond any grid: avoids int overflow in floor()
+    if (!(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
+        return false;
+    }
+    // i0 = floor(x), t = x - i0; sample i0 + j has weight k(t - j), j = -S/2+1 .. S/2.
+    for (int a = 0; a < 3; ++a) {
+        const int i0 = static_cast<int>(floorToInt(xIndex[a]));
+        t[a] = xIndex[a] - i0;  // exact: i0 = floor(x)
+        lo[a] = i0 - S / 2 + 1;
+    }
+    return true;
+}
+
+template <int S>
+void ProbeT<S>::weightsAt(const double (&t)[3], int maxOrder, double (&w)[3][3][kRow]) const {
+    // z-rows padded with zero weights
+#if CF_PROBE_X86
+    if constexpr (kRow % 4 == 0) {
+        if (mVectorized) {
+            for (int o = 0; o <= maxOrder; ++o) simd::weights3<kRow>(mTable[o].c, mTable[o].degree, t, w[o]);
+            return;
+        }
+    }
+#endif
+    for (int o = 0; o <= maxOrder; ++o) {
+        for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
+    }
+}
+
+template <int S>
+bool ProbeT<S>::indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
+                                 std::uint32_t& flags) {
+    double t[3];
+    openvdb::Coord lo;
+    if (!locate(xIndex, t, lo)) {
+        flags = kOutsideBand;
+        return false;
+    }
+    if (lo != mCachedLo) fetch(lo);
+    flags = mCubeAllActive ? kProbeOk : kOutsideBand;
+    alignas(32) double w[3][3][kRow];
+    const int maxOrder = static_cast<int>(need);
+    weightsAt(t, maxOrder, w);
+    contract(mCubes[mCubeSlot], w, maxOrder, d);
+    return true;
+}
+
+template <int S>
+std::uint32_t ProbeT<S>::toWorld(const double* d, Need need, double* g, double* h,
+                                 int stride) const {
+    const double fx = d[kFx], fy = d[kFy], fz = d[kFz];
+    // chain rule to world: g_w = J^T g_i, H_w = J^T H_i J  (J = d(index)/d(world))
+    if (mJDiagonal) {
+        // axis-aligned voxels (scale maps, the common case): J diagonal, 9 + 6 multiplies
+        const double jx = mJ(0, 0), jy = mJ(1, 1), jz = mJ(2, 2);
+        g[0] = jx * fx;
+        g[stride] = jy * fy;
+        g[2 * stride] = jz * fz;
+        if (need == Need::Hessian) {
+            h[0] = jx * jx * d[kFxx];
+            h[stride] = jx * jy * d[kFxy];
+            h[2 * stride] = jx * jz * d[kFxz];
+            h[3 * stride] = jy * jy * d[kFyy];
+            h[4 * stride] = jy * jz * d[kFyz];
+            h[5 * stride] = jz * jz * d[kFzz];
+        }
+    } else {
+        const Eigen::Vector3d gi(fx, fy, fz);
+        const Eigen::Vector3d gw = mJ.transpose() * gi;
+        for (int i = 0; i < 3; ++i) g[i * stride] = gw[i];
+        if (need == Need::Hessian) {
+            Eigen::Matrix3d Hi;
+            Hi << d[kFxx], d[kFxy], d[kFxz], d[kFxy], d[kFyy], d[kFyz], d[kFxz], d[kFyz], d[kFzz];
+            const Eigen::Matrix3d Hw = mJ.transpose() * Hi * mJ;
+            h[0] = Hw(0, 0);
+            h[stride] = Hw(0, 1);
+            h[2 * stride] = Hw(0, 2);
+            h[3 * stride] = Hw(1, 1);
+            h[4 * stride] = Hw(1, 2);
+            h[5 * stride] = Hw(2, 2);
+        }
+    }
+    const double g2 = g[0] * g[0] + g[stride] * g[stride] + g[2 * stride] * g[2 * stride];
+    return g2 > mGradientThreshold * mGradientThreshold ? 0u : std::uint32_t(kSmallGradient);
 }
 
 template <int S>
 Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     Sample out;
-    constexpr double kFar = 1e9;  // beyond any grid: avoids int overflow in floor()
-    if (!(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
-        out.flags = kOutsideBand;
-        return out;
-    }
-    // i0 = floor(x), t = x - i0; sample i0 + j has weight k(t - j), j = -S/2+1 .. S/2.
-    int i0[3];
-    double t[3];
-    for (int a = 0; a < 3; ++a) {
-        i0[a] = static_cast<int>(floorToInt(xIndex[a]));
-        t[a] = xIndex[a] - i0[a];  // exact: i0 = floor(x)
-    }
-    const openvdb::Coord lo(i0[0] - S / 2 + 1, i0[1] - S / 2 + 1, i0[2] - S / 2 + 1);
-    if (lo != mCachedLo) fetch(lo);
-    if (!mCubeAllActive) out.flags |= kOutsideBand;
-
-    // per-axis weights: w[order][axis][j], z-rows padded with zero weights
-    alignas(32) double w[3][3][kRow];
-    const int maxOrder = static_cast<int>(need);
-    bool weightsDone = false;
-#if CF_PROBE_X86
-    if constexpr (kRow % 4 == 0) {
-        if (mVectorized) {
-            for (int o = 0; o <= maxOrder; ++o) simd::weights3<kRow>(mTable[o].c, mTable[o].degree, t, w[o]);
-            weightsDone = true;
-        }
-    }
-#endif
-    if (!weightsDone) {
-        for (int o = 0; o <= maxOrder; ++o) {
-            for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
-        }
-    }
     double d[kDerivCount];
-    if (mVectorized) {
-        contractAvx2(w, maxOrder, d);
-    } else {
-        contractScalar(w, maxOrder, d);
-    }
+    if (!indexDerivatives(xIndex, need, d, out.flags)) return out;
     out.value = d[kF];
     if (need == Need::Value) return out;
-    const double fx = d[kFx], fy = d[kFy], fz = d[kFz];
-    // chain rule to world: g_w = J^T g_i, H_w = J^T H_i J  (J = d(index)/d(world))
-    if (mJ(0, 1) == 0.0 && mJ(0, 2) == 0.0 && mJ(1, 0) == 0.0 && mJ(1, 2) == 0.0 &&
-        mJ(2, 0) == 0.0 && mJ(2, 1) == 0.0) {
-        // axis-aligned voxels (scale maps, the common case): J diagonal, 9 + 6 multiplies
-        const double jx = mJ(0, 0), jy = mJ(1, 1), jz = mJ(2, 2);
-        out.gradient = Eigen::Vector3d(jx * fx, jy * fy, jz * fz);
-        if (need == Need::Hessian) {
-            const double hxy = jx * jy * d[kFxy], hxz = jx * jz * d[kFxz], hyz = jy * jz * d[kFyz];
-            out.hessian << jx * jx * d[kFxx], hxy, hxz, hxy, jy * jy * d[kFyy], hyz, hxz, hyz,
-                jz * jz * d[kFzz];
-        }
-    } else {
-        const Eigen::Vector3d gi(fx, fy, fz);
-        out.gradient.noalias() = mJ.transpose() * gi;
-        if (need == Need::Hessian) {
-            Eigen::Matrix3d Hi;
-            Hi << d[kFxx], d[kFxy], d[kFxz], d[kFxy], d[kFyy], d[kFyz], d[kFxz], d[kFyz], d[kFzz];
-            out.hessian.noalias() = mJ.transpose() * Hi * mJ;
-        }
-    }
-    if (!(out.gradient.squaredNorm() > mGradientThreshold * mGradientThreshold)) {
-        out.flags |= kSmallGradient;
+    double g[3], h[6];
+    out.flags |= toWorld(d, need, g, h, 1);
+    out.gradient = Eigen::Vector3d(g[0], g[1], g[2]);
+    if (need == Need::Hessian) {
+        out.hessian << h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5];
     }
     return out;
 }
@@ -801,6 +860,76 @@ Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
 template <int S>
 Sample ProbeT<S>::atWorld(const Eigen::Vector3d& xWorld, Need need) {
     return atIndex(mJ * xWorld + mIndexOffset, need);
+}
+
+template <int S>
+void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need need,
+                         SampleBlock& out) {
+    // In phases over the points (positions, weights and fetches; contractions; the chain
+    // rule), each fetch into a cube slot of its own, so that the core overlaps the points'
+    // independent loads and dependency chains instead of finishing one point before the next.
+    constexpr int kLanes = SampleBlock::kLanes;
+    static_assert(kLanes <= kCubeSlots, "a block's fetches need a cube slot each");
+    out.count = count;
+    const int maxOrder = static_cast<int>(need);
+    alignas(32) double w[kLanes][3][3][kRow];
+    int slot[kLanes];
+    bool placed[kLanes];
+    for (int l = 0; l < count; ++l) {
+        double t[3];
+        openvdb::Coord lo;
+        placed[l] = locate(mJ * *xWorld[l] + mIndexOffset, t, lo);
+        if (!placed[l]) {
+            out.flags[l] = kOutsideBand;
+            continue;
+        }
+        if (lo != mCachedLo) {
+            mCubeSlot = (mCubeSlot + 1) % kCubeSlots;
+            fetch(lo);
+        }
+        slot[l] = mCubeSlot;
+        out.flags[l] = mCubeAllActive ? kProbeOk : kOutsideBand;
+        weightsAt(t, maxOrder, w[l]);
+    }
+    double d[kLanes][kDerivCount];
+    for (int l = 0; l < count; ++l) {
+        if (placed[l]) contract(mCubes[slot[l]], w[l], maxOrder, d[l]);
+    }
+    for (int l = 0; l < count; ++l) {
+        // lanes left unset read as a default Sample (zeros)
+        if (!placed[l]) {
+            out.value[l] = 0.0;
+        } else {
+            out.value[l] = d[l][kF];
+        }
+        if (placed[l] && need != Need::Value) {
+            out.flags[l] |= toWorld(d[l], need, &out.gradient[0][l], &out.hessian[0][l], kLanes);
+        } else {
+            for (auto& c : out.gradient) c[l] = 0.0;
+        }
+        if (!placed[l] || need != Need::Hessian) {
+            for (auto& c : out.hessian) c[l] = 0.0;
+        }
+    }
+}
+
+Sample SampleBlock::sample(int l) const {
+    Sample s;
+    s.value = value[l];
+    s.gradient = Eigen::Vector3d(gradient[0][l], gradient[1][l], gradient[2][l]);
+    const double* h = &hessian[0][l];
+    constexpr int k = kLanes;
+    s.hessian << h[0], h[k], h[2 * k], h[k], h[3 * k], h[4 * k], h[2 * k], h[4 * k], h[5 * k];
+    s.flags = flags[l];
+    return s;
+}
+
+void SampleBlock::set(int l, const Sample& s) {
+    value[l] = s.value;
+    for (int i = 0; i < 3; ++i) gradient[i][l] = s.gradient[i];
+    constexpr int kSym[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
+    for (int k = 0; k < 6; ++k) hessian[k][l] = s.hessian(kSym[k][0], kSym[k][1]);
+    flags[l] = s.flags;
 }
 
 template class ProbeT<2>;

@@ -42,6 +42,22 @@ struct Sample {
     std::uint32_t flags = kProbeOk;
 };
 
+/// @brief Up to four samples side by side, each component in one aligned row of four lanes
+/// (structure of arrays): what ProbeT::atWorld4 gives and evaluateBlock reads, so that four
+/// evaluations run in vectors without moving values lane by lane out of Samples.
+struct SampleBlock {
+    static constexpr int kLanes = 4;
+    alignas(32) double value[kLanes] = {};
+    alignas(32) double gradient[3][kLanes] = {};
+    alignas(32) double hessian[6][kLanes] = {};  ///< xx, xy, xz, yy, yz, zz (symmetric)
+    std::uint32_t flags[kLanes] = {};
+    int count = 0;  ///< lanes in use, from 0
+
+    /// Lane l as a Sample, and the reverse.
+    Sample sample(int l) const;
+    void set(int l, const Sample& s);
+};
+
 /// @brief A grid's leaves in a flat array over their bounding box, so that a probe finds the
 /// leaf holding a voxel by an index computation and one load instead of a tree walk (about a
 /// third of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
@@ -61,6 +77,11 @@ public:
         /// activeBytes, or 64 bytes of 0xFF where that is nullptr (set wherever data is), so
         /// that a mask reads without a branch
         const std::uint8_t* maskBytes = nullptr;
+        /// Bit (dx | dy << 1 | dz << 2), dx, dy, dz in {0, 1}: the cell at that offset from
+        /// this one holds a leaf (present) / a leaf with every voxel active (dense); bit 0 is
+        /// this cell. A footprint's leaves are complete (dense) when the bits of the offsets it
+        /// reaches are all set, a test of one byte instead of one per leaf.
+        std::uint8_t present = 0, dense = 0;
     };
     static constexpr std::size_t kMaxCells = std::size_t(1) << 20;  ///< 16 MiB of entries
     static constexpr std::size_t kMinFill = 64;
@@ -105,6 +126,9 @@ public:
     Sample atIndex(const Eigen::Vector3d& xIndex, Need need);
     /// @brief Measure at a world-space point (world units).
     Sample atWorld(const Eigen::Vector3d& xWorld, Need need);
+    /// @brief atWorld at `count` (at most 4) points, into lanes 0 .. count - 1 of `out`: the
+    /// same values bit for bit, without a Sample per point (measureTable's path).
+    void atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need need, SampleBlock& out);
 
     static constexpr int support() { return S; }
     static constexpr int radius() { return S / 2; }
@@ -172,8 +196,23 @@ private:
     /// leaf of the footprint (the AVX2 path, kRow a multiple of 4). @return false, having
     /// fetched nothing, where it does not (a tile, the background, outside the table)
     bool fetchFromTable(const openvdb::Coord& lo);
-    void contractScalar(const double (&w)[3][3][kRow], int order, double* d) const;
-    void contractAvx2(const double (&w)[3][3][kRow], int order, double* d) const;
+    /// Index-space value and derivatives at xIndex (kDerivCount doubles: f, then the
+    /// gradient, then the Hessian xx, xy, xz, yy, yz, zz, as `need` asks), and the cube's
+    /// flags. @return false, leaving d unset, for a point absurdly far (kOutsideBand)
+    bool indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
+                          std::uint32_t& flags);
+    /// The chain rule to world space: gradient g[0..2] and Hessian h[0..5] (xx, xy, xz, yy,
+    /// yz, zz) at stride `stride` from indexDerivatives' d; @return kSmallGradient or 0.
+    std::uint32_t toWorld(const double* d, Need need, double* g, double* h, int stride) const;
+    /// Where xIndex falls: the footprint's first voxel lo and the offsets t in the cell.
+    /// @return false for a point absurdly far (or not finite)
+    static bool locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::Coord& lo);
+    /// The per-axis weights w[order][axis][j] at offsets t, orders 0 .. maxOrder.
+    void weightsAt(const double (&t)[3], int maxOrder, double (&w)[3][3][kRow]) const;
+    /// The contraction of `cube` with the weights: indexDerivatives' d.
+    void contract(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
+    void contractScalar(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
+    void contractAvx2(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
     /// The leaf holding a voxel, or the tile/background value there. A leaf's z-run of row
     /// (lx, ly) starts at data + ((lx << 6) | (ly << 3)), and its active bits are byte
     /// (lx << 3 | ly) of activeBytes (nullptr: all active); a tile (data nullptr) reads as
@@ -216,6 +255,7 @@ private:
     WeightTable mTable[3];                      // value, d1, d2
     Eigen::Matrix3d mJ;                         // d(index)/d(world)
     Eigen::Vector3d mIndexOffset;               // index = mJ * world + mIndexOffset
+    bool mJDiagonal = false;                    // axis-aligned voxels: the short chain rule
     double mGradientThreshold = 1e-9;
     std::uint64_t mFetches = 0, mTableFetches = 0;
     openvdb::Coord mCachedLo{std::numeric_limits<int>::max()};
@@ -225,7 +265,12 @@ private:
     bool mCubeHasNaN = false;
     double mValueL1 = -1.0;                     // cellValueBounds' L (0: none; < 0: not yet)
     bool mVectorized = cpuHasAvx2Fma();
-    alignas(32) double mCube[S * S * kRow];     // [x][y][z], z fastest (the leaf buffer's order)
+    /// Cached footprints, [x][y][z], z fastest (the leaf buffer's order); mCubeSlot is the one
+    /// fetched last (mCachedLo's). atWorld4 fetches its up to four points' footprints into
+    /// slots of their own before it contracts any, so four slots never overwrite one in use.
+    static constexpr int kCubeSlots = 4;
+    alignas(32) double mCubes[kCubeSlots][S * S * kRow];
+    int mCubeSlot = 0;
 };
 
 extern template class ProbeT<2>;

@@ -239,12 +239,13 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
         probe.setLeafTable(&leaves);
         probe.visit([&](auto& p) {
             p.setGradientThreshold(options.gradientThreshold);
-            // Probes in groups of kGroup, then their evaluations back to back: each
-            // evaluation is one long dependency chain (square roots, a division), and
+            // Probes in blocks of four, then their evaluations side by side in vectors:
+            // each evaluation is one long dependency chain (square roots, a division), and
             // adjacent independent chains let the core overlap them.
-            constexpr std::size_t kGroup = 4;
-            Sample samples[kGroup];
-            std::size_t index[kGroup];
+            constexpr std::size_t kGroup = SampleBlock::kLanes;
+            SampleBlock block;
+            const Eigen::Vector3d* points[kGroup];
+            double* rows[kGroup];
             for (std::size_t k0 = r.begin(); k0 < r.end(); k0 += kGroup) {
                 const std::size_t n = std::min(kGroup, r.end() - k0);
                 for (std::size_t g = 0; g < n; ++g) {
@@ -261,12 +262,11 @@ void measureTable(const openvdb::FloatGrid& grid, const FilterSet& filters, cons
                         }
                         i = order[k];
                     }
-                    index[g] = i;
-                    samples[g] = p.atWorld(pointsWorld[i], need);
+                    points[g] = pointsWorld + i;
+                    rows[g] = table + i * columns;
                 }
-                double* rows[kGroup];
-                for (std::size_t g = 0; g < n; ++g) rows[g] = table + index[g] * columns;
-                evaluateRows(samples, static_cast<int>(n), set, inside, view, options, rows);
+                p.atWorld4(points, static_cast<int>(n), need, block);
+                evaluateBlock(block, set, inside, view, options, rows);
             }
         });
     });

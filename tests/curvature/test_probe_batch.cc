@@ -180,3 +180,70 @@ TEST(LocalityOrder, ARasterSortedListIsKeptWhenItsSweepFitsInCache) {
         }
     }
 }
+
+TEST(MeasureTable, RowsAreAtWorldThenEvaluateBitForBit) {
+    // measureTable probes four points into one SampleBlock (ProbeT::atWorld4) and evaluates
+    // the block in vectors (evaluateBlock). Each row must be evaluate(atWorld(point)) exactly:
+    // on a sheared, rotated, anisotropic narrow band (the general chain rule, band-edge flags)
+    // and a dense axis-aligned volume (the short one, the leaf table's branch-free fetch),
+    // for sets the vectors take and sets they do not, with blocks cut short by task ends.
+    const TorusSdf torus(Eigen::Vector3d::Zero(), Eigen::Vector3d(0.2, 0.3, 1.0).normalized(), 0.5, 0.22);
+    openvdb::math::Mat4d m = openvdb::math::Mat4d::identity();
+    m.preScale(openvdb::Vec3d(0.021, 0.018, 0.03));
+    m.preShear(openvdb::math::X_AXIS, openvdb::math::Y_AXIS, 0.15);
+    m.preRotate(openvdb::math::Z_AXIS, 0.4);
+    const openvdb::math::Transform::Ptr sheared = openvdb::math::Transform::createLinearTransform(m);
+    SampleOptions band;
+    band.bandWidth = 0.08;
+    const openvdb::FloatGrid::Ptr grids[2] = {
+        sampleField(torus, *sheared, openvdb::CoordBBox(openvdb::Coord(-50), openvdb::Coord(50)), band),
+        sampleFieldOnBox(MarschnerLobb(), 41, Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1))};
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<double> ang(0, 2 * M_PI), off(-0.1, 0.1), u(-0.97, 0.97);
+    for (int gi = 0; gi < 2; ++gi) {
+        const openvdb::FloatGrid& grid = *grids[gi];
+        std::vector<Eigen::Vector3d> pts(5003);
+        for (auto& p : pts) {
+            if (gi == 0) {  // near the torus, some beyond the band
+                const double a = ang(rng), b = ang(rng), s = 0.22 + off(rng);
+                p = Eigen::Vector3d((0.5 + s * std::cos(b)) * std::cos(a),
+                                    (0.5 + s * std::cos(b)) * std::sin(a), s * std::sin(b));
+            } else {
+                p = Eigen::Vector3d(u(rng), u(rng), u(rng));
+            }
+        }
+        pts[7] = Eigen::Vector3d(5.0, 0.0, 0.0);                                    // outside
+        pts[8] = Eigen::Vector3d(std::numeric_limits<double>::quiet_NaN(), 0.0, 0.0);  // not a point
+        pts[9] = Eigen::Vector3d(1e300, 0.0, 0.0);                                  // absurdly far
+        for (const char* list : {"value", "gradient,gradmag", "k1,k2,flowline,value,hessian,normal",
+                                 "total,mean,gauss,curvedness", "kv,mean", "shapeindex"}) {
+            const MeasureSet set = MeasureSet::parse(list);
+            const std::size_t columns = static_cast<std::size_t>(tableColumns(set));
+            const FilterSet fs = FilterSet::fromSpec(gi == 0 ? "c4hexic" : "bspline3");
+            std::vector<double> table(pts.size() * columns, -7.0);
+            measureTable(grid, fs, set, Inside::Lower, pts.data(), pts.size(), table.data(),
+                         Eigen::Vector3d(0.3, -0.2, 1.0), {}, 1001, true);
+            Probe probe(grid, fs);
+            std::size_t mismatches = 0, flagged = 0;
+            probe.visit([&](auto& p) {
+                for (std::size_t i = 0; i < pts.size(); ++i) {
+                    const MeasureValues v = evaluate(p.atWorld(pts[i], set.maxNeed()), set,
+                                                     Inside::Lower, Eigen::Vector3d(0.3, -0.2, 1.0));
+                    const double* row = table.data() + i * columns;
+                    std::size_t c = 0;
+                    for (Measure me : set.askedList()) {
+                        for (int k = 0; k < componentCount(me); ++k, ++c) {
+                            const double want = v.components(me)[k];
+                            mismatches += std::memcmp(&want, row + c, sizeof want) != 0;
+                        }
+                    }
+                    mismatches += row[c] != static_cast<double>(v.flags);
+                    flagged += v.flags != kProbeOk;
+                }
+            });
+            EXPECT_EQ(mismatches, 0u) << list << " on grid " << gi;
+            EXPECT_GE(flagged, 3u) << list;  // at least the three non-points
+            if (gi == 0) EXPECT_GT(flagged, 100u) << list;  // and band-edge footprints
+        }
+    }
+}
