@@ -723,6 +723,36 @@ __attribute__((target("avx2,fma"))) void contract(const double* cube,
     }
 }
 
+/// ProbeT::locate of four points at once (lanes from `count` on repeat point 0): the index
+/// position as Eigen evaluates J x + offset (the products, then the sums in order, no fused
+/// multiply-adds: the same bits), then floor and the cell offsets t; lo = floor - lead.
+/// @return the placed lanes as bits (finite and within 1e9 of the origin on every axis)
+__attribute__((target("avx2"))) inline unsigned locate4(const Eigen::Matrix3d& J,
+                                                        const Eigen::Vector3d& offset,
+                                                        const Eigen::Vector3d* const* x,
+                                                        int count, int lead, double (&t)[3][4],
+                                                        int (&lo)[3][4]) {
+    const Eigen::Vector3d* p[4];
+    for (int l = 0; l < 4; ++l) p[l] = x[l < count ? l : 0];
+    __m256d X[3];
+    for (int k = 0; k < 3; ++k) X[k] = _mm256_setr_pd((*p[0])[k], (*p[1])[k], (*p[2])[k], (*p[3])[k]);
+    const __m256d far = _mm256_set1_pd(1e9);
+    const __m256d magnitude = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
+    __m256d inside = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    for (int a = 0; a < 3; ++a) {
+        __m256d xi = _mm256_mul_pd(_mm256_set1_pd(J(a, 0)), X[0]);
+        xi = _mm256_add_pd(xi, _mm256_mul_pd(_mm256_set1_pd(J(a, 1)), X[1]));
+        xi = _mm256_add_pd(xi, _mm256_mul_pd(_mm256_set1_pd(J(a, 2)), X[2]));
+        xi = _mm256_add_pd(xi, _mm256_set1_pd(offset[a]));
+        inside = _mm256_and_pd(inside, _mm256_cmp_pd(_mm256_and_pd(xi, magnitude), far, _CMP_LT_OQ));
+        const __m128i i0 = _mm256_cvttpd_epi32(_mm256_floor_pd(xi));  // exact where inside
+        // t = x - double(i0), as the scalar path (x = -0 gives t = -0 there too)
+        _mm256_store_pd(t[a], _mm256_sub_pd(xi, _mm256_cvtepi32_pd(i0)));
+        _mm_store_si128(reinterpret_cast<__m128i*>(lo[a]), _mm_sub_epi32(i0, _mm_set1_epi32(lead)));
+    }
+    return static_cast<unsigned>(_mm256_movemask_pd(inside));
+}
+
 #undef CF_AVX2
 }  // namespace simd
 #pragma GCC diagnostic pop
@@ -875,10 +905,30 @@ void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need n
     alignas(32) double w[kLanes][3][3][kRow];
     int slot[kLanes];
     bool placed[kLanes];
+    alignas(32) double t4[3][kLanes];
+    alignas(16) int lo4[3][kLanes];
+    unsigned placedBits = 0;
+#if CF_PROBE_X86
+    if (mVectorized) {
+        placedBits = simd::locate4(mJ, mIndexOffset, xWorld, count, S / 2 - 1, t4, lo4);
+    } else
+#endif
+    {
+        for (int l = 0; l < count; ++l) {
+            double t[3];
+            openvdb::Coord lo;
+            if (!locate(mJ * *xWorld[l] + mIndexOffset, t, lo)) continue;
+            placedBits |= 1u << l;
+            for (int a = 0; a < 3; ++a) {
+                t4[a][l] = t[a];
+                lo4[a][l] = lo[a];
+            }
+        }
+    }
     for (int l = 0; l < count; ++l) {
-        double t[3];
-        openvdb::Coord lo;
-        placed[l] = locate(mJ * *xWorld[l] + mIndexOffset, t, lo);
+        placed[l] = (placedBits >> l) & 1u;
+        const double t[3] = {t4[0][l], t4[1][l], t4[2][l]};
+        const openvdb::Coord lo(lo4[0][l], lo4[1][l], lo4[2][l]);
         if (!placed[l]) {
             out.flags[l] = kOutsideBand;
             continue;
