@@ -213,7 +213,10 @@ constexpr int kSym[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
 /// It is written with the unnormalised g and 1/|g|^2, so the two square roots (|g| and the
 /// curvature discriminant) are not chained: the evaluation is latency-bound, and this
 /// shortens its critical path by one sqrt and one division.
-template <class T>
+///
+/// Flow and Total: whether to compute out.flow and out.F2 (a square root and ~15 operations,
+/// and ~14); the other outputs do not depend on them.
+template <class T, bool Flow = true, bool Total = true>
 __attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const T (&h)[6],
                                                          double s, Core<T>& out) {
     const T g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
@@ -228,9 +231,11 @@ __attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const 
         hg[i] = h[kSym[i][0]] * g[0] + h[kSym[i][1]] * g[1] + h[kSym[i][2]] * g[2];
     }
     const T gHg = (g[0] * hg[0] + g[1] * hg[1] + g[2] * hg[2]) * inv2;
-    // flowline: |P H n| / |g| = |P H g| / |g|^2   (Sec. 7)
-    const T r0 = hg[0] - g[0] * gHg, r1 = hg[1] - g[1] * gHg, r2 = hg[2] - g[2] * gHg;
-    out.flow = sqrtOf(r0 * r0 + r1 * r1 + r2 * r2) * inv2;
+    if constexpr (Flow) {
+        // flowline: |P H n| / |g| = |P H g| / |g|^2   (Sec. 7)
+        const T r0 = hg[0] - g[0] * gHg, r1 = hg[1] - g[1] * gHg, r2 = hg[2] - g[2] * gHg;
+        out.flow = sqrtOf(r0 * r0 + r1 * r1 + r2 * r2) * inv2;
+    }
     // P H P with P = I - g g^T/|g|^2, expanded (exactly symmetric):
     //   P H P = H - (g (Hg)^T + (Hg) g^T)/|g|^2 + (g.Hg/|g|^2) g g^T/|g|^2
     T P[6];
@@ -240,10 +245,13 @@ __attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const 
         }
     }
     const T trP = P[0] + P[3] + P[5];
-    const T f2P = P[0] * P[0] + P[3] * P[3] + P[5] * P[5] + 2.0 * (P[1] * P[1] + P[2] * P[2] + P[4] * P[4]);
     for (int k = 0; k < 6; ++k) out.G[k] = q * P[k];
     const T T_ = q * trP;
-    out.F2 = f2P * invMag * invMag;
+    if constexpr (Total) {
+        const T f2P = P[0] * P[0] + P[3] * P[3] + P[5] * P[5] +
+                      2.0 * (P[1] * P[1] + P[2] * P[2] + P[4] * P[4]);
+        out.F2 = f2P * invMag * invMag;
+    }
     // (k1 - k2)^2 = 2 |G|^2 - tr(G)^2 cancels catastrophically near umbilics (k1 = k2: a
     // sphere gives |k1 - k2| ~ 1e-8 k from round-off). The same quantity as a sum of
     // squares does not: with D = PHP - (tr/2) P (the traceless tangential part), 2 |D|^2.
@@ -260,15 +268,40 @@ __attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const 
     out.k2 = 0.5 * (T_ - root);
 }
 
+template <bool Flow, bool Total>
 void curvatureCore4Plain(const V4 (&g)[3], const V4 (&h)[6], double s, Core<V4>& out) {
-    curvatureCore<V4>(g, h, s, out);
+    curvatureCore<V4, Flow, Total>(g, h, s, out);
 }
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+template <bool Flow, bool Total>
 __attribute__((target("avx2"))) void curvatureCore4Avx2(const V4 (&g)[3], const V4 (&h)[6],
                                                         double s, Core<V4>& out) {
-    curvatureCore<V4>(g, h, s, out);
+    curvatureCore<V4, Flow, Total>(g, h, s, out);
 }
 #endif
+/// The four-lane core with only the optional outputs `set` asks (the flowline, the total
+/// curvature), on AVX2 where the CPU has it.
+void curvatureCore4(const MeasureSet& set, const V4 (&g)[3], const V4 (&h)[6], double s,
+                    Core<V4>& out) {
+    const int variant = (set.contains(Measure::Flowline) ? 1 : 0) | (set.contains(Measure::Total) ? 2 : 0);
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+    static const bool avx2 = cpuHasAvx2Fma();
+    if (avx2) {
+        switch (variant) {
+            case 0: curvatureCore4Avx2<false, false>(g, h, s, out); return;
+            case 1: curvatureCore4Avx2<true, false>(g, h, s, out); return;
+            case 2: curvatureCore4Avx2<false, true>(g, h, s, out); return;
+            default: curvatureCore4Avx2<true, true>(g, h, s, out); return;
+        }
+    }
+#endif
+    switch (variant) {
+        case 0: curvatureCore4Plain<false, false>(g, h, s, out); return;
+        case 1: curvatureCore4Plain<true, false>(g, h, s, out); return;
+        case 2: curvatureCore4Plain<false, true>(g, h, s, out); return;
+        default: curvatureCore4Plain<true, true>(g, h, s, out); return;
+    }
+}
 
 }  // namespace
 
@@ -305,7 +338,12 @@ MeasureValues evaluate(const Sample& sample, const MeasureSet& set, Inside insid
         for (int j = i; j < 3; ++j) hs[kSym[i][j]] = sample.hessian(i, j);
     }
     Core<double> c;
-    curvatureCore<double>(gs, hs, s, c);
+    switch ((set.contains(Measure::Flowline) ? 1 : 0) | (set.contains(Measure::Total) ? 2 : 0)) {
+        case 0: curvatureCore<double, false, false>(gs, hs, s, c); break;
+        case 1: curvatureCore<double, true, false>(gs, hs, s, c); break;
+        case 2: curvatureCore<double, false, true>(gs, hs, s, c); break;
+        default: curvatureCore<double, true, true>(gs, hs, s, c); break;
+    }
     if (set.contains(Measure::Flowline)) v[componentOffset(Measure::Flowline)] = c.flow;
     if (!set.contains(Measure::GeometryTensor)) return out;
     double* gt = v + componentOffset(Measure::GeometryTensor);
@@ -396,16 +434,7 @@ void evaluateBlock(const SampleBlock& block, const MeasureSet& set, Inside insid
     for (int k = 0; k < 6; ++k) std::memcpy(&h[k], block.hessian[k], sizeof(V4));
     Core<V4> c;
     const double s = static_cast<double>(static_cast<int>(inside));
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-    static const bool avx2 = cpuHasAvx2Fma();
-    if (avx2) {
-        curvatureCore4Avx2(g, h, s, c);
-    } else {
-        curvatureCore4Plain(g, h, s, c);
-    }
-#else
-    curvatureCore4Plain(g, h, s, c);
-#endif
+    curvatureCore4(set, g, h, s, c);
     // the Hessian's lanes that are finite (evaluate() skips curvature elsewhere)
     bool hessianFinite[4];
     for (int l = 0; l < 4; ++l) {
