@@ -3,7 +3,8 @@
 /// @brief `curvflow bench probe`: nanoseconds per curvature probe for each named filter set,
 /// on 1 and 2 threads, on Marschner–Lobb 41^3 and 161^3 and on a VDB narrow band, with
 /// `teem-gprobe` timed on the same NRRD and the same points in the same run (net of its process
-/// start and volume load: the time for N points minus the time for 1 point). Also counts the
+/// start and volume load: the time for the N points, --teem-passes times over, minus the time
+/// for 1 point, per probe). Also counts the
 /// multiply-adds per probe (the arithmetic limit).
 #include <tbb/task_arena.h>
 
@@ -83,6 +84,7 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
         bool noTeem = false;
         std::string teem = "teem-gprobe";
         std::string measures = "k1";
+        int teemPasses = 4;
     };
     auto opt = std::make_shared<Options>();
     app->add_option("--sets", opt->sets, "comma-separated filter sets (default: every named set)");
@@ -93,6 +95,10 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
     app->add_option("--out,-o", opt->out, "output folder (results.csv, manifest.json)");
     app->add_flag("--no-teem", opt->noTeem, "do not time teem-gprobe");
     app->add_option("--teem", opt->teem, "teem-gprobe executable");
+    app->add_option("--teem-passes", opt->teemPasses,
+                    "teem-gprobe's timed run probes the point list this many times over, so "
+                    "that its probing outweighs its process start and volume load")
+        ->check(CLI::PositiveNumber);
 
     return {app, [app, opt, &global]() -> int {
         const fs::path dir(opt->out);
@@ -195,12 +201,19 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                     } else {
                         writeNrrd(vol.nrrd, *vol.grid);
                     }
+                    // the list opt->teemPasses times over (the 1-point run's time is ~80 ms
+                    // of process start and volume load on ML 161^3, varying by +-15 ms; one
+                    // pass of 200 000 probes is ~100 ms, too little to subtract it from)
                     std::vector<double> flat;
-                    flat.reserve(3 * vol.points.size());
-                    for (const auto& p : vol.points) flat.insert(flat.end(), {p[0], p[1], p[2]});
+                    const std::size_t passes = static_cast<std::size_t>(opt->teemPasses);
+                    flat.reserve(3 * vol.points.size() * passes);
+                    for (std::size_t k = 0; k < passes; ++k) {
+                        for (const auto& p : vol.points) flat.insert(flat.end(), {p[0], p[1], p[2]});
+                    }
                     NrrdWriteOptions dbl;
                     dbl.type = "double";
-                    writeNrrdArray(dir / (vol.name + "-points.nrrd"), flat, {3, vol.points.size()}, dbl);
+                    writeNrrdArray(dir / (vol.name + "-points.nrrd"), flat,
+                                   {3, vol.points.size() * passes}, dbl);
                     writeNrrdArray(dir / (vol.name + "-point1.nrrd"),
                                    std::vector<double>(flat.begin(), flat.begin() + 3), {3, 1}, dbl);
                 }
@@ -280,7 +293,9 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
                     manifest.addPhaseSeconds("teem_gprobe", t1 + tN);
                 }
                 const double teemNs =
-                    teemOk ? 1e9 * (bestN - best1) / double(vol.points.size() - 1) : -1.0;
+                    teemOk ? 1e9 * (bestN - best1) /
+                                 double(vol.points.size() * std::size_t(opt->teemPasses) - 1)
+                           : -1.0;
                 auto ratio = [&](int sorted, int t) {
                     return teemNs > 0 ? teemNs / ((t + 1) * ns[sorted][t]) : 0.0;
                 };
@@ -325,8 +340,10 @@ Command addBenchProbeCommand(CLI::App& parent, const GlobalOptions& global) {
         manifest.results()["cpu_ghz"] = ghz;
         manifest.results()["teem_item"] = teemItem;
         manifest.results()["note"] =
-            "ns per probe: best of repeats; teem net of process start and load (N points minus 1 "
-            "point); speedup_per_thread_2 = teem / (2 x ns at 2 threads)";
+            "ns per probe: best of repeats; teem net of process start and load (the N points "
+            "teem_passes times over, minus 1 point, per probe); speedup_per_thread_2 = teem / "
+            "(2 x ns at 2 threads)";
+        manifest.results()["teem_passes"] = opt->teemPasses;
         manifest.setStatus("ok");
         manifest.write(dir);
         if (ghz > 0) {

@@ -140,6 +140,27 @@ TEST(BenchSmoothCommand, WithoutItkRecordsEveryStudy) {
     fs::remove_all(out);
 }
 
+// `curvflow bench probe` on a few points: a row per volume, order and thread count, Teem timed
+// on the list --teem-passes times over (its points file holds that many copies) and net of
+// its start-up. (Times are not asserted, as above.)
+TEST(BenchProbeCommand, TimesTeemOverRepeatedPasses) {
+    ASSERT_EQ(curvflow::test::runCommand("command -v teem-gprobe").exitCode, 0)
+        << "teem-gprobe is missing: install Debian teem-apps (scripts/install-deps)";
+    const fs::path out = freshDir("curvflow-bench-probe");
+    const auto r = runCurvflow("--quiet bench probe --points 3000 --repeats 1 --sets bspline3 "
+                               "--teem-passes 3 --out " + out.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const std::string csv = readFile(out / "results.csv");
+    EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 6 * 2 * 2) << csv;  // header + rows
+    const auto m = nlohmann::json::parse(readFile(out / "manifest.json"))["results"];
+    EXPECT_EQ(m["teem_passes"].get<int>(), 3);
+    ASSERT_EQ(m["rows"].size(), 6u);
+    for (const auto& row : m["rows"]) EXPECT_GT(row["teem_ns_per_probe"].get<double>(), 0.0) << row;
+    const std::string pts = readFile(out / "ml41-points.nrrd");
+    EXPECT_NE(pts.find("sizes: 3 9000\n"), std::string::npos) << pts.substr(0, 200);
+    fs::remove_all(out);
+}
+
 TEST(SmoothCommand, ExactlyOneSourceIsRequired) {
     const auto r = runCurvflow("--quiet smooth --iterations 2 --out /tmp/never-written");
     EXPECT_EQ(r.exitCode, 1);
