@@ -636,6 +636,14 @@ TEST(Probe, LeafTableHoldsTheLeavesOfItsGrid) {
         EXPECT_EQ(e + 1, table.find(o.offsetBy(0, 0, 8)));
         EXPECT_NE(e->maskBytes, nullptr);
         EXPECT_EQ(e->maskBytes[8 * 3 + 5], e->activeBytes ? e->activeBytes[8 * 3 + 5] : 0xFF);
+        // the neighbour bits: offset (dx | dy << 1 | dz << 2) holds a leaf / a dense leaf
+        for (unsigned b = 0; b < 8; ++b) {
+            const openvdb::Coord n = o.offsetBy(8 * (b & 1), 8 * ((b >> 1) & 1), 8 * ((b >> 2) & 1));
+            const auto* leaf = grid->tree().probeConstLeaf(n);
+            EXPECT_EQ(((e->present >> b) & 1) != 0, leaf != nullptr) << o << " offset " << b;
+            EXPECT_EQ(((e->dense >> b) & 1) != 0, leaf && leaf->getValueMask().isOn())
+                << o << " offset " << b;
+        }
     }
     const openvdb::Coord past = (box.max() & ~7).offsetBy(8, 8, 8);
     ASSERT_NE(table.find(past), nullptr);
