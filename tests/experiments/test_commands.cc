@@ -141,8 +141,8 @@ TEST(BenchSmoothCommand, WithoutItkRecordsEveryStudy) {
 }
 
 // `curvflow bench probe` on a few points: a row per volume, order and thread count, Teem timed
-// on the list --teem-passes times over (its points file holds that many copies) and net of
-// its start-up. (Times are not asserted, as above.)
+// on the list --teem-passes times over (its points file holds that many copies). (Times are
+// not asserted, as above: with so few points Teem's net time is within its start-up noise.)
 TEST(BenchProbeCommand, TimesTeemOverRepeatedPasses) {
     ASSERT_EQ(curvflow::test::runCommand("command -v teem-gprobe").exitCode, 0)
         << "teem-gprobe is missing: install Debian teem-apps (scripts/install-deps)";
@@ -155,9 +155,20 @@ TEST(BenchProbeCommand, TimesTeemOverRepeatedPasses) {
     const auto m = nlohmann::json::parse(readFile(out / "manifest.json"))["results"];
     EXPECT_EQ(m["teem_passes"].get<int>(), 3);
     ASSERT_EQ(m["rows"].size(), 6u);
-    for (const auto& row : m["rows"]) EXPECT_GT(row["teem_ns_per_probe"].get<double>(), 0.0) << row;
+    for (const auto& row : m["rows"]) {
+        EXPECT_EQ(row["teem_kernels"], "bspln3/bspln3d/bspln3dd") << row;
+        EXPECT_TRUE(row["teem_ns_per_probe"].is_number()) << row;  // timed, whatever its value
+    }
+    // the points file: 3 x 9000 raw doubles, the same 3000 points three times over
     const std::string pts = readFile(out / "ml41-points.nrrd");
-    EXPECT_NE(pts.find("sizes: 3 9000\n"), std::string::npos) << pts.substr(0, 200);
+    ASSERT_NE(pts.find("sizes: 3 9000\n"), std::string::npos) << pts.substr(0, 200);
+    const std::size_t data = pts.find("\n\n");
+    ASSERT_NE(data, std::string::npos);
+    const std::size_t pass = 3 * 3000 * sizeof(double);
+    ASSERT_EQ(pts.size() - (data + 2), 3 * pass);
+    const std::string first = pts.substr(data + 2, pass);
+    EXPECT_EQ(pts.substr(data + 2 + pass, pass), first);
+    EXPECT_EQ(pts.substr(data + 2 + 2 * pass, pass), first);
     fs::remove_all(out);
 }
 
