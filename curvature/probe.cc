@@ -900,7 +900,9 @@ void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need n
     // independent loads and dependency chains instead of finishing one point before the next.
     constexpr int kLanes = SampleBlock::kLanes;
     static_assert(kLanes <= kCubeSlots, "a block's fetches need a cube slot each");
+    count = std::clamp(count, 0, kLanes);  // (locate4 reads point 0 for the unused lanes)
     out.count = count;
+    if (count == 0) return;
     const int maxOrder = static_cast<int>(need);
     alignas(32) double w[kLanes][3][3][kRow];
     int slot[kLanes];

@@ -126,8 +126,9 @@ public:
     Sample atIndex(const Eigen::Vector3d& xIndex, Need need);
     /// @brief Measure at a world-space point (world units).
     Sample atWorld(const Eigen::Vector3d& xWorld, Need need);
-    /// @brief atWorld at `count` (at most 4) points, into lanes 0 .. count - 1 of `out`: the
-    /// same values bit for bit, without a Sample per point (measureTable's path).
+    /// @brief atWorld at `count` points (0 to 4; more are not probed), into lanes 0 ..
+    /// count - 1 of `out`: the same values bit for bit, without a Sample per point
+    /// (measureTable's path).
     void atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need need, SampleBlock& out);
 
     static constexpr int support() { return S; }
