@@ -15,7 +15,9 @@ option(CURVFLOW_NATIVE "Tune for this CPU (-march=native); off for portable bina
 option(CURVFLOW_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
 
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
-add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-declarations)
+# -Wno-psabi: lane vectors (curvature/util/lanes.h) only pass between always-inlined functions
+# of one instantiation, so the ABI note GCC gives for 32-byte vectors never applies.
+add_compile_options(-Wall -Wextra -Wpedantic -Wno-deprecated-declarations -Wno-psabi)
 if(CURVFLOW_NATIVE)
   add_compile_options(-march=native)
 endif()
@@ -54,14 +56,19 @@ add_library(curvflow_curvature STATIC ${CURVATURE_SOURCES})
 target_include_directories(curvflow_curvature PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(curvflow_curvature PUBLIC OpenVDB::openvdb TBB::tbb Eigen3::Eigen Imath::Imath
   PRIVATE ZLIB::ZLIB)
-# The batched curvature evaluation vectorizes its square roots only when sqrt need not set
-# errno (the values are the same: sqrt is correctly rounded either way), and gives the scalar
-# path's bits only without fused multiply-adds (which -DCURVFLOW_NATIVE=ON would allow).
-# The same for the in-place renormalisation, whose values must be LevelSetTracker's bits, and
-# for the normal-map flow, whose AVX2 kernels must give its scalar kernels' bits.
-set_source_files_properties(curvature/measure.cc levelset/surface_measures.cc
-  levelset/narrow_band.cc levelset/normal_diffusion_flow.cc
-  PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off")
+# Sources whose kernels are written once over lanes (curvature/util/lanes.h) and instantiated
+# plainly and for AVX2. Their two instantiations give the same bits only when the compiler
+# fuses no multiply-add in one and not the other (-ffp-contract=off; -DCURVFLOW_NATIVE=ON would
+# otherwise allow it); -fno-math-errno lets the per-lane square roots vectorize (the values are
+# the same: sqrt is correctly rounded either way). lanes.h refuses to compile without
+# CURVFLOW_EXACT_FP, so a kernel source cannot miss this list.
+function(curvflow_exact_fp)
+  set_source_files_properties(${ARGN} PROPERTIES
+    COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off"
+    COMPILE_DEFINITIONS "CURVFLOW_EXACT_FP=1")
+endfunction()
+curvflow_exact_fp(curvature/measure.cc levelset/surface_measures.cc levelset/narrow_band.cc
+  levelset/normal_diffusion_flow.cc)
 
 # A module still without sources compiles one empty file, so the target graph stays whole.
 file(WRITE ${CMAKE_BINARY_DIR}/generated/empty_module.cc "")

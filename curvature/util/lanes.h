@@ -1,0 +1,154 @@
+// SPDX-License-Identifier: Apache-2.0
+/// @file curvature/util/lanes.h
+/// @brief Lane types for vector kernels written once and instantiated plainly and for AVX2.
+///
+/// Internal: included by kernel sources only, never by a public header.
+///
+/// A kernel is a template over an instantiation tag (Plain or Avx2), always inlined, whose
+/// arithmetic is on the lane types below (GCC/Clang vector extensions: + - * / and comparisons
+/// act lane by lane), plus the helpers of this file. It is then instantiated twice:
+///
+///   template <class Isa> CURVFLOW_INLINE void fooKernel(...) { ... }
+///   void fooPlain(...) { fooKernel<simd::Plain>(...); }
+///   CURVFLOW_TARGET_AVX2 void fooAvx2(...) { fooKernel<simd::Avx2>(...); }
+///
+/// and the caller picks one by simd::active() (curvature/util/simd.h). Both instantiations
+/// perform the same IEEE operations in the same order, so they give the same bits, provided
+/// the compiler fuses no multiply-add in one and not the other. That is why every source that
+/// includes this header is compiled with
+///   -ffp-contract=off   no fused multiply-adds except the explicit simd::fma below;
+///   -fno-math-errno     sqrt need not set errno, so the per-lane square roots vectorize
+///                       (the values are the same: sqrt is correctly rounded either way);
+/// (CMakeLists.txt, curvflow_exact_fp()), which also defines CURVFLOW_EXACT_FP: without it
+/// this header refuses to compile.
+#pragma once
+
+#if !defined(CURVFLOW_EXACT_FP)
+#error "a source using curvature/util/lanes.h must be listed in curvflow_exact_fp() (CMakeLists.txt): it needs -ffp-contract=off"
+#endif
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "curvature/util/simd.h"
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define CURVFLOW_X86 1
+#include <immintrin.h>
+#else
+#define CURVFLOW_X86 0
+#endif
+
+/// Every helper a kernel calls is inlined into the kernel's two instantiations, so lane
+/// vectors never cross a call between differently compiled functions.
+#define CURVFLOW_INLINE __attribute__((always_inline)) inline
+#if CURVFLOW_X86
+/// The AVX2 instantiation's function attribute (AVX2 and FMA: simd::Isa::Avx2).
+#define CURVFLOW_TARGET_AVX2 __attribute__((target("avx2,fma")))
+#endif
+
+namespace curvflow::simd {
+
+/// Eight floats, four doubles (one 256-bit register each on AVX2), and their masks: a
+/// comparison gives, per lane, all bits set (true) or none.
+typedef float F8 __attribute__((vector_size(32)));
+typedef std::int32_t I8 __attribute__((vector_size(32)));
+typedef double D4 __attribute__((vector_size(32)));
+typedef std::int64_t L4 __attribute__((vector_size(32)));
+/// Four floats and their mask (a D4's worth of floats).
+typedef float F4 __attribute__((vector_size(16)));
+typedef std::int32_t I4 __attribute__((vector_size(16)));
+
+/// The instantiation tags.
+struct Plain {
+    static constexpr bool kAvx2 = false;
+};
+struct Avx2 {
+    static constexpr bool kAvx2 = true;
+};
+
+// ---- loads and stores (unaligned) ----
+CURVFLOW_INLINE F8 loadF8(const float* p) { F8 v; std::memcpy(&v, p, sizeof v); return v; }
+CURVFLOW_INLINE F4 loadF4(const float* p) { F4 v; std::memcpy(&v, p, sizeof v); return v; }
+CURVFLOW_INLINE D4 loadD4(const double* p) { D4 v; std::memcpy(&v, p, sizeof v); return v; }
+CURVFLOW_INLINE I8 loadI8(const std::int32_t* p) { I8 v; std::memcpy(&v, p, sizeof v); return v; }
+CURVFLOW_INLINE void store(float* p, F8 v) { std::memcpy(p, &v, sizeof v); }
+CURVFLOW_INLINE void store(float* p, F4 v) { std::memcpy(p, &v, sizeof v); }
+CURVFLOW_INLINE void store(double* p, D4 v) { std::memcpy(p, &v, sizeof v); }
+CURVFLOW_INLINE void store(std::int32_t* p, I8 v) { std::memcpy(p, &v, sizeof v); }
+
+// ---- broadcasts ----
+CURVFLOW_INLINE F8 splatF8(float x) { return F8{} + x; }
+CURVFLOW_INLINE D4 splatD4(double x) { return D4{} + x; }
+CURVFLOW_INLINE I8 splatI8(std::int32_t x) { return I8{} + x; }
+
+// ---- bit views (no conversion) ----
+CURVFLOW_INLINE I8 bitsOf(F8 v) { return (I8)v; }
+CURVFLOW_INLINE L4 bitsOf(D4 v) { return (L4)v; }
+CURVFLOW_INLINE I4 bitsOf(F4 v) { return (I4)v; }
+CURVFLOW_INLINE F8 floatsOf(I8 v) { return (F8)v; }
+CURVFLOW_INLINE D4 doublesOf(L4 v) { return (D4)v; }
+CURVFLOW_INLINE F4 floatsOf(I4 v) { return (F4)v; }
+
+// ---- per-lane choice: m ? a : b (m from a comparison) ----
+CURVFLOW_INLINE F8 select(I8 m, F8 a, F8 b) { return m ? a : b; }
+CURVFLOW_INLINE D4 select(L4 m, D4 a, D4 b) { return m ? a : b; }
+CURVFLOW_INLINE F4 select(I4 m, F4 a, F4 b) { return m ? a : b; }
+/// a where m, else +0 (an AND with the mask).
+CURVFLOW_INLINE F8 keep(I8 m, F8 a) { return floatsOf(bitsOf(a) & m); }
+CURVFLOW_INLINE D4 keep(L4 m, D4 a) { return doublesOf(bitsOf(a) & m); }
+
+// ---- correctly rounded square roots, lane by lane ----
+CURVFLOW_INLINE F8 sqrt(F8 x) {
+    F8 r;
+    for (int i = 0; i < 8; ++i) r[i] = std::sqrt(x[i]);
+    return r;
+}
+CURVFLOW_INLINE D4 sqrt(D4 x) {
+    D4 r;
+    for (int i = 0; i < 4; ++i) r[i] = std::sqrt(x[i]);
+    return r;
+}
+
+// ---- |x| (clears the sign bit) ----
+CURVFLOW_INLINE F8 abs(F8 x) { return floatsOf(bitsOf(x) & 0x7fffffff); }
+CURVFLOW_INLINE D4 abs(D4 x) { return doublesOf(bitsOf(x) & 0x7fffffffffffffffLL); }
+
+// ---- conversions (exact float -> double; double -> float rounds to nearest) ----
+CURVFLOW_INLINE D4 toDouble(F4 x) { return __builtin_convertvector(x, D4); }
+CURVFLOW_INLINE F4 toFloat(D4 x) { return __builtin_convertvector(x, F4); }
+/// The four 32-bit masks as 64-bit masks (a float comparison steering double lanes).
+CURVFLOW_INLINE L4 widen(I4 m) { return __builtin_convertvector(m, L4); }
+
+// ---- masks from and to bits: lane i set <-> bit i ----
+CURVFLOW_INLINE I8 maskOfBits8(unsigned bits) {
+    const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+    return (splatI8(std::int32_t(bits)) & bit) == bit;
+}
+CURVFLOW_INLINE L4 maskOfBits4(unsigned bits) {
+    const L4 bit = {1, 2, 4, 8};
+    return ((L4{} + std::int64_t(bits)) & bit) == bit;
+}
+CURVFLOW_INLINE unsigned bitsOfMask(I8 m) {
+    unsigned b = 0;
+    for (int i = 0; i < 8; ++i) b |= unsigned(m[i] & 1) << i;
+    return b;
+}
+CURVFLOW_INLINE unsigned bitsOfMask(L4 m) {
+    unsigned b = 0;
+    for (int i = 0; i < 4; ++i) b |= unsigned(m[i] & 1) << i;
+    return b;
+}
+
+// ---- fused multiply-add a * b + c, rounded once ----
+/// The one fused operation (-ffp-contract=off fuses nothing else): std::fma lane by lane,
+/// which the AVX2 instantiation compiles to the FMA instruction and the plain one to glibc's
+/// fma (the instruction where the CPU has it, exact software otherwise): the same bits.
+CURVFLOW_INLINE D4 fma(D4 a, D4 b, D4 c) {
+    D4 r;
+    for (int i = 0; i < 4; ++i) r[i] = std::fma(a[i], b[i], c[i]);
+    return r;
+}
+
+}  // namespace curvflow::simd
