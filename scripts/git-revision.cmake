@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # Writes OUT (a header defining CURVFLOW_GIT_REVISION) from `git describe` in SRC, touching it
 # only when the revision changed, so a new commit re-stamps --version without a full rebuild.
 execute_process(COMMAND git describe --always --dirty --abbrev=12

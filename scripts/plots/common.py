@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Helpers shared by the chart modules of scripts/plot: CSV reading and atomic PNG + SVG saving."""
 import csv
 import os

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Charts of `curvflow experiment convergence`, curvature part, from curvature.csv alone.
 
 convergence.png/svg: RMS error against grid spacing h (log-log), one row per field, one column

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """`curvflow experiment filters` charts, from filters.csv alone.
 
 filters.png/.svg: left, RMS mean-curvature error against ns per probe (the speed-against-

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Error against wall time, ours and ITK's, from `curvflow bench smooth` (race_curves.csv).
 
   scripts/plot itk_race OUT/race_curves.csv OUT

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Charts of the level-set part of `curvflow experiment convergence`, from its CSV files alone.
 
   scripts/plot levelset_convergence OUT/levelset_mcf.csv OUT

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Stable/unstable chart of the stability part of `curvflow experiment convergence`.
 
   scripts/plot stability OUT/stability.csv OUT
