@@ -13,6 +13,7 @@
 
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
+#include "curvature/util/simd.h"
 #include "curvflow_git_revision.h"
 #include "curvflow_version.h"
 
@@ -24,6 +25,25 @@ int GlobalOptions::effectiveThreads() const {
     if (threads > 0) return threads;
     const unsigned n = std::thread::hardware_concurrency();
     return n == 0 ? 1 : static_cast<int>(n);
+}
+
+void GlobalOptions::add(CLI::App& app) {
+    app.add_option("--threads", threads, "worker threads (0: all cores)")
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+    app.add_flag("--quiet,-q", quiet, "no progress lines on stderr");
+    mSimdOption = app.add_option("--simd", simd,
+                                 "vector instructions every kernel uses: scalar, avx2, or auto "
+                                 "(the best this CPU has; avx2 where the CPU lacks it runs "
+                                 "scalar). Not given: auto, or scalar where the environment "
+                                 "sets CURVFLOW_SIMD=scalar. manifest.json records the one "
+                                 "that ran (docs/cli.md)")
+                      ->check(CLI::IsMember({"scalar", "avx2", "auto"}))
+                      ->capture_default_str();
+}
+
+void GlobalOptions::apply() const {
+    if (mSimdOption && mSimdOption->count() > 0) simd::setActive(simd::parse(simd, "--simd"));
 }
 
 std::string versionString() {
@@ -62,6 +82,7 @@ Manifest::Manifest(std::string command, const GlobalOptions& global) {
                                                  ".", EIGEN_MINOR_VERSION)},
                         {"tbb", detail::concat(TBB_VERSION_MAJOR, ".", TBB_VERSION_MINOR)}};
     mJson["threads"] = global.effectiveThreads();
+    mJson["simd"] = simd::name(simd::active());
     mJson["started"] = isoTimestamp();
     char host[256] = {};
     ::gethostname(host, sizeof host - 1);

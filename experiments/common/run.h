@@ -28,13 +28,25 @@ enum ExitCode : int { kExitOk = 0, kExitUsage = 1, kExitFailed = 2 };
 
 /// @brief Options every subcommand accepts (declared once on the top-level app).
 struct GlobalOptions {
-    int threads = 0;     ///< 0: all cores
-    bool quiet = false;  ///< no progress lines
+    int threads = 0;             ///< 0: all cores
+    bool quiet = false;          ///< no progress lines
+    std::string simd = "auto";   ///< the vector instruction set: scalar, avx2 or auto
     int effectiveThreads() const;
+
+    /// @brief Register --threads, --quiet and --simd on the top-level app.
+    void add(CLI::App& app);
+    /// @brief After parsing, before any command runs: make --simd, when given, the setting
+    /// every kernel obeys (simd::setActive). Not given, the start-up setting stands (the
+    /// CPU's best, or scalar under CURVFLOW_SIMD=scalar).
+    void apply() const;
+
+private:
+    const CLI::Option* mSimdOption = nullptr;
 };
 
 /// @brief The record a run leaves beside its output: every parameter value (defaults
-/// included), version, threads, input checksums, wall time per phase, counters, status.
+/// included), version, threads, the vector instruction set that ran ("simd"), input
+/// checksums, wall time per phase, counters, status.
 class Manifest {
 public:
     /// @param command the subcommand path, e.g. "experiment crease"

@@ -10,7 +10,15 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include <openvdb/io/File.h>
+#include <openvdb/openvdb.h>
+
+#include <cstring>
+#include <sstream>
+#include <vector>
+
 #include "curvature/util/atomic_file.h"
+#include "curvature/util/simd.h"
 #include "experiments/common/run.h"
 #include "tests/support/process.h"
 
@@ -28,7 +36,7 @@ TEST(Cli, VersionNamesProjectAndRevision) {
 TEST(Cli, HelpListsEverySubcommand) {
     const auto r = runCurvflow("--help");
     EXPECT_EQ(r.exitCode, 0);
-    for (const char* sub : {"probe", "render", "smooth", "experiment", "bench", "--threads"}) {
+    for (const char* sub : {"probe", "render", "smooth", "experiment", "bench", "--threads", "--simd"}) {
         EXPECT_NE(r.out.find(sub), std::string::npos) << sub << " missing from:\n" << r.out;
     }
 }
@@ -87,4 +95,97 @@ TEST(Manifest, RecordsEveryOptionWithDefaultsAndWritesAtomically) {
     EXPECT_TRUE(j["version"].contains("git"));
     EXPECT_TRUE(j.contains("wall_seconds"));
     fs::remove_all(dir);
+}
+
+namespace {
+
+fs::path freshDir(const std::string& name) {
+    const fs::path p = fs::temp_directory_path() / (name + "-" + std::to_string(::getpid()));
+    fs::remove_all(p);
+    return p;
+}
+
+openvdb::FloatGrid::Ptr readSurface(const fs::path& file) {
+    openvdb::initialize();
+    openvdb::io::File f(file.string());
+    f.open();
+    auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid("surface"));
+    f.close();
+    return grid;
+}
+
+/// stats.csv without its two timing columns (seconds, renorm_seconds).
+std::vector<std::string> statsWithoutTimes(const fs::path& csv) {
+    std::istringstream in(readFile(csv));
+    std::vector<std::string> rows;
+    for (std::string line; std::getline(in, line);) {
+        std::istringstream cells(line);
+        std::string cell, kept;
+        for (int c = 0; std::getline(cells, cell, ','); ++c) {
+            if (c != 11 && c != 12) kept += cell + ",";
+        }
+        rows.push_back(kept);
+    }
+    return rows;
+}
+
+}  // namespace
+
+// `--simd scalar` runs every kernel's plain instantiation, the default the CPU's best: the
+// level set they leave is the same voxel for voxel and bit for bit, and each manifest says
+// which instruction set ran.
+TEST(SimdOption, ScalarAndDefaultSmoothGiveTheSameVoxelsAndTheManifestSaysWhichRan) {
+    const fs::path scalarDir = freshDir("curvflow-simd-scalar"), defaultDir = freshDir("curvflow-simd-default");
+    const std::string run = " --quiet smooth --scene csg,voxels=32,noise=0.3,seed=5 --method aniso "
+                            "--iterations 4 --out ";
+    auto r = runCurvflow("--simd scalar" + run + scalarDir.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    r = runCurvflow(run + defaultDir.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+
+    const auto a = readSurface(scalarDir / "final.vdb"), b = readSurface(defaultDir / "final.vdb");
+    ASSERT_TRUE(a && b);
+    ASSERT_EQ(a->activeVoxelCount(), b->activeVoxelCount());
+    ASSERT_GT(a->activeVoxelCount(), 1000u);
+    const auto bAcc = b->getConstAccessor();
+    std::size_t differ = 0;
+    for (auto it = a->cbeginValueOn(); it; ++it) {
+        float vb = 0.0f;
+        const bool on = bAcc.probeValue(it.getCoord(), vb);
+        const float va = *it;
+        if (!on || std::memcmp(&va, &vb, sizeof va) != 0) ++differ;
+    }
+    EXPECT_EQ(differ, 0u) << "voxels whose value or state differ";
+    EXPECT_EQ(statsWithoutTimes(scalarDir / "stats.csv"), statsWithoutTimes(defaultDir / "stats.csv"));
+
+    const auto ms = nlohmann::json::parse(readFile(scalarDir / "manifest.json"));
+    const auto md = nlohmann::json::parse(readFile(defaultDir / "manifest.json"));
+    EXPECT_EQ(ms["simd"], "scalar");
+    // the default is the start-up setting, which this test process shares with its child
+    EXPECT_EQ(md["simd"], curvflow::simd::name(curvflow::simd::active()));
+    fs::remove_all(scalarDir);
+    fs::remove_all(defaultDir);
+}
+
+// Given, --simd wins over the environment's CURVFLOW_SIMD; an unknown value is a usage error.
+TEST(SimdOption, TheOptionOverridesTheEnvironmentAndBadValuesAreOneLine) {
+    const fs::path out = freshDir("curvflow-simd-env");
+    const std::string run = " --quiet smooth --scene sphere,voxels=16 --method iso "
+                            "--iterations 1 --out " + out.string();
+    auto r = curvflow::test::runCommand("CURVFLOW_SIMD=scalar " + curvflow::test::curvflowBinary() + run);
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(readFile(out / "manifest.json"))["simd"], "scalar");
+    fs::remove_all(out);
+    r = curvflow::test::runCommand("CURVFLOW_SIMD=scalar " + curvflow::test::curvflowBinary() +
+                                   " --simd auto" + run);
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(readFile(out / "manifest.json"))["simd"],
+              curvflow::simd::name(curvflow::simd::cpuBest()));
+    fs::remove_all(out);
+
+    r = runCurvflow("--simd sse" + run);
+    EXPECT_EQ(r.exitCode, 1);
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find("--simd"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
 }
