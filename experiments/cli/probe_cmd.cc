@@ -24,7 +24,7 @@
 #include "curvature/util/error.h"
 #include "curvature/volume_io.h"
 #include "experiments/cli/commands.h"
-#include "experiments/common/inputs.h"
+#include "experiments/common/option_groups.h"
 
 namespace curvflow::experiments {
 
@@ -96,140 +96,138 @@ Eigen::Vector3d parseVec3(const std::string& s, const std::string& what) {
     return v;
 }
 
+struct ProbeOptions {
+    InputOptions input;
+    FrameOptions frame;  // --filters
+    MeasureOptions measures;
+    OutputOptions output;
+    std::string points;
+    std::string view = "0,0,1";
+    double gradientThreshold = 1e-9;
+};
+
+/// The table as CSV (a header, %.17g values, the flags as an integer) or as a binary NRRD of
+/// doubles, columns fastest.
+void writeTable(const fs::path& out, const std::vector<std::string>& columns,
+                const std::vector<Eigen::Vector3d>& points, const std::vector<double>& table,
+                std::size_t M) {
+    const std::size_t C = columns.size();
+    if (endsWith(out.string(), ".nrrd")) {
+        std::vector<double> rows;
+        rows.reserve(C * points.size());
+        for (std::size_t i = 0; i < points.size(); ++i) {
+            for (int a = 0; a < 3; ++a) rows.push_back(points[i][a]);
+            rows.insert(rows.end(), table.begin() + i * M, table.begin() + (i + 1) * M);
+        }
+        NrrdWriteOptions wo;
+        wo.type = "double";
+        std::string names;
+        for (const std::string& c : columns) names += (names.empty() ? "" : ",") + c;
+        wo.keyValues["columns"] = names;
+        wo.comments.push_back("curvflow probe table: one row per point, columns fastest");
+        writeNrrdArray(out, rows, {C, points.size()}, wo);
+        return;
+    }
+    std::string csv;
+    csv.reserve(points.size() * C * 20);
+    for (std::size_t c = 0; c < C; ++c) csv += (c ? "," : "") + columns[c];
+    csv += "\n";
+    char buf[32];
+    for (std::size_t i = 0; i < points.size(); ++i) {
+        for (std::size_t c = 0; c < C; ++c) {
+            const double v = c < 3 ? points[i][static_cast<int>(c)] : table[i * M + c - 3];
+            if (c + 1 == C) {
+                std::snprintf(buf, sizeof buf, "%u\n", static_cast<unsigned>(v));
+            } else {
+                std::snprintf(buf, sizeof buf, "%.17g,", v);
+            }
+            csv += buf;
+        }
+    }
+    writeFileAtomically(out, csv);
+}
+
+int runProbe(const ProbeOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    // ---- configure: everything that can be refused before the field is loaded ----
+    const FilterSet filters = o.frame.filterSet();
+    const MeasureSet set = MeasureSet::parse(o.measures.measures);
+    const Inside inside = parseInside(o.input.inside);
+    const Eigen::Vector3d view = parseVec3(o.view, "--view");
+    const fs::path out = o.output.path();
+    CF_CHECK(ConfigError, endsWith(out.string(), ".nrrd") || endsWith(out.string(), ".csv"),
+             "--out '", o.output.out, "': must end in .csv or .nrrd");
+    const fs::path dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
+    makeOutputDir(dir);
+
+    Manifest manifest("probe", global);
+    manifest.recordOptions(app);
+    manifest.setParameter("filters_spec", filters.spec());
+    const LoadedInput loaded = o.input.load(manifest, "field");
+    const openvdb::FloatGrid::Ptr grid = loaded.grid;
+    std::vector<Eigen::Vector3d> points =
+        manifest.phase("read_points", [&] { return readPoints(o.points); });
+    manifest.addInput(o.points, "points");
+
+    // ---- probe ----
+    EvaluateOptions evalOpt;
+    evalOpt.gradientThreshold = o.gradientThreshold;
+    const std::size_t M = static_cast<std::size_t>(tableColumns(set));  // measures + flags
+    std::vector<double> table(M * points.size());
+    WallTimer probeTimer;
+    manifest.phase("probe", [&] {
+        measureTable(*grid, filters, set, inside, points.data(), points.size(), table.data(),
+                     view, evalOpt);
+    });
+    const double probeSeconds = probeTimer.seconds();
+
+    // ---- write: columns x,y,z, the asked measures' components, flags ----
+    std::vector<std::string> columns = {"x", "y", "z"};
+    for (const std::string& c : tableColumnNames(set)) columns.push_back(c);
+    std::size_t outside = 0, small = 0;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+        const auto flags = static_cast<std::uint32_t>(table[i * M + M - 1]);
+        outside += (flags & kOutsideBand) != 0;
+        small += (flags & kSmallGradient) != 0;
+    }
+    manifest.phase("write", [&] { writeTable(out, columns, points, table, M); });
+    manifest.addOutput(out);
+    auto& res = manifest.results();
+    res["points"] = points.size();
+    res["columns"] = columns;
+    res["flagged_outside_band"] = outside;
+    res["flagged_small_gradient"] = small;
+    res["probe_ns_per_point"] = points.empty() ? 0.0 : 1e9 * probeSeconds / points.size();
+    res["grid"] = {{"name", grid->getName()},
+                   {"active_voxels", grid->activeVoxelCount()},
+                   {"voxel_size", {grid->voxelSize()[0], grid->voxelSize()[1],
+                                   grid->voxelSize()[2]}}};
+    manifest.setStatus("ok");
+    manifest.write(dir);
+    if (!global.quiet) {
+        std::fprintf(stderr, "curvflow probe: %zu points (%zu outside band, %zu small gradient) "
+                             "-> %s\n", points.size(), outside, small, out.string().c_str());
+    }
+    return kExitOk;
+}
+
 }  // namespace
 
 Command addProbeCommand(CLI::App& parent, const GlobalOptions& global) {
     CLI::App* app = parent.add_subcommand(
-        "probe", "Measure value, derivatives and curvature at world points (CSV or NRRD table)");
-    struct Options {
-        std::string input, grid, points, filters = "bspline3", measures = "k1,k2", inside,
-                                         view = "0,0,1", out;
-        double gradientThreshold = 1e-9;
-    };
-    auto opt = std::make_shared<Options>();
-    app->add_option("--input,-i", opt->input,
-                    "field: .vdb (float grid), .nrrd/.nhdr volume, mesh, or scene:NAME[,k=v...]")
-        ->required();
-    app->add_option("--grid", opt->grid, "grid name in a .vdb (default: the first float grid)");
-    app->add_option("--points,-p", opt->points,
+        "probe", "Measure value, derivatives and curvature at world points (CSV or NRRD table "
+                 "--out: .csv, or .nrrd, binary, columns fastest)");
+    auto o = std::make_shared<ProbeOptions>();
+    o->input.add(*app, InputOptions::Spec().inputRequired().insideRequired().shortNames());
+    app->add_option("--points,-p", o->points,
                     "world points: CSV 'x,y,z' rows (one header line allowed) or a 3xN NRRD")
         ->required();
-    std::string setList;
-    for (const std::string& s : namedFilterSets()) setList += (setList.empty() ? "" : ", ") + s;
-    app->add_option("--filters,-k", opt->filters,
-                    "filter set: " + setList + ", or 'value/d1/d2' kernel specs");
-    std::string measureList;
-    for (const std::string& s : measureNames()) measureList += (measureList.empty() ? "" : ",") + s;
-    app->add_option("--measures,-m", opt->measures, "comma-separated measures: " + measureList);
-    app->add_option("--inside", opt->inside,
-                    "'lower' (SDFs: negative inside) or 'higher' (CT: dense inside; Teem's sign)")
-        ->required()
-        ->check(CLI::IsMember({"lower", "higher"}));
-    app->add_option("--view", opt->view, "view direction x,y,z for kv and ndotv");
-    app->add_option("--gradient-threshold", opt->gradientThreshold,
+    o->frame.add(*app, FrameOptions::Spec().filters().shortNames());
+    o->measures.add(*app, MeasureOptions::Spec().measures("k1,k2").shortNames());
+    app->add_option("--view", o->view, "view direction x,y,z for kv and ndotv");
+    app->add_option("--gradient-threshold", o->gradientThreshold,
                     "|g| (world) at or below which curvature is undefined (flag 2)");
-    app->add_option("--out,-o", opt->out, "output table: .csv, or .nrrd (binary, columns fastest)")
-        ->required();
-
-    return {app, [app, opt, &global]() -> int {
-        const FilterSet filters = FilterSet::fromSpec(opt->filters);
-        const MeasureSet set = MeasureSet::parse(opt->measures);
-        const Inside inside = parseInside(opt->inside);
-        const Eigen::Vector3d view = parseVec3(opt->view, "--view");
-        const fs::path out(opt->out);
-        const bool nrrdOut = endsWith(out.string(), ".nrrd");
-        CF_CHECK(ConfigError, nrrdOut || endsWith(out.string(), ".csv"), "--out '", opt->out,
-                 "': must end in .csv or .nrrd");
-        const fs::path dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
-        makeOutputDir(dir);
-
-        Manifest manifest("probe", global);
-        manifest.recordOptions(*app);
-        manifest.setParameter("filters_spec", filters.spec());
-        const LoadedInput loaded =
-            manifest.phase("load", [&] { return loadInput(opt->input, opt->grid); });
-        const openvdb::FloatGrid::Ptr grid = loaded.grid;
-        if (!loaded.file.empty()) manifest.addInput(loaded.file, "field");
-        manifest.setParameter("input_description", loaded.description);
-        std::vector<Eigen::Vector3d> points =
-            manifest.phase("read_points", [&] { return readPoints(opt->points); });
-        manifest.addInput(opt->points, "points");
-
-        EvaluateOptions evalOpt;
-        evalOpt.gradientThreshold = opt->gradientThreshold;
-        const std::size_t M = static_cast<std::size_t>(tableColumns(set));  // measures + flags
-        std::vector<double> table(M * points.size());
-        WallTimer probeTimer;
-        manifest.phase("probe", [&] {
-            measureTable(*grid, filters, set, inside, points.data(), points.size(), table.data(),
-                         view, evalOpt);
-        });
-        const double probeSeconds = probeTimer.seconds();
-
-        // columns: x,y,z, the asked measures' components, flags
-        std::vector<std::string> columns = {"x", "y", "z"};
-        for (const std::string& c : tableColumnNames(set)) columns.push_back(c);
-        std::size_t outside = 0, small = 0;
-        for (std::size_t i = 0; i < points.size(); ++i) {
-            const auto flags = static_cast<std::uint32_t>(table[i * M + M - 1]);
-            outside += (flags & kOutsideBand) != 0;
-            small += (flags & kSmallGradient) != 0;
-        }
-        manifest.phase("write", [&] {
-            const std::size_t C = columns.size();
-            if (nrrdOut) {
-                std::vector<double> rows;
-                rows.reserve(C * points.size());
-                for (std::size_t i = 0; i < points.size(); ++i) {
-                    for (int a = 0; a < 3; ++a) rows.push_back(points[i][a]);
-                    rows.insert(rows.end(), table.begin() + i * M, table.begin() + (i + 1) * M);
-                }
-                NrrdWriteOptions wo;
-                wo.type = "double";
-                std::string names;
-                for (const std::string& c : columns) names += (names.empty() ? "" : ",") + c;
-                wo.keyValues["columns"] = names;
-                wo.comments.push_back("curvflow probe table: one row per point, columns fastest");
-                writeNrrdArray(out, rows, {C, points.size()}, wo);
-            } else {
-                std::string csv;
-                csv.reserve(points.size() * C * 20);
-                for (std::size_t c = 0; c < C; ++c) csv += (c ? "," : "") + columns[c];
-                csv += "\n";
-                char buf[32];
-                for (std::size_t i = 0; i < points.size(); ++i) {
-                    for (std::size_t c = 0; c < C; ++c) {
-                        const double v = c < 3 ? points[i][static_cast<int>(c)] : table[i * M + c - 3];
-                        if (c + 1 == C) {
-                            std::snprintf(buf, sizeof buf, "%u\n", static_cast<unsigned>(v));
-                        } else {
-                            std::snprintf(buf, sizeof buf, "%.17g,", v);
-                        }
-                        csv += buf;
-                    }
-                }
-                writeFileAtomically(out, csv);
-            }
-        });
-        manifest.addOutput(out);
-        auto& res = manifest.results();
-        res["points"] = points.size();
-        res["columns"] = columns;
-        res["flagged_outside_band"] = outside;
-        res["flagged_small_gradient"] = small;
-        res["probe_ns_per_point"] = points.empty() ? 0.0 : 1e9 * probeSeconds / points.size();
-        res["grid"] = {{"name", grid->getName()},
-                       {"active_voxels", grid->activeVoxelCount()},
-                       {"voxel_size", {grid->voxelSize()[0], grid->voxelSize()[1],
-                                       grid->voxelSize()[2]}}};
-        manifest.setStatus("ok");
-        manifest.write(dir);
-        if (!global.quiet) {
-            std::fprintf(stderr, "curvflow probe: %zu points (%zu outside band, %zu small gradient) "
-                                 "-> %s\n", points.size(), outside, small, out.string().c_str());
-        }
-        return kExitOk;
-    }};
+    o->output.add(*app, OutputOptions::Spec().outRequired().shortNames());
+    return {app, [app, o, &global]() -> int { return runProbe(*o, *app, global); }};
 }
 
 }  // namespace curvflow::experiments

@@ -9,8 +9,7 @@
 #include "curvature/measure.h"
 #include "curvature/util/error.h"
 #include "experiments/cli/commands.h"
-#include "experiments/common/inputs.h"
-#include "experiments/common/options.h"
+#include "experiments/common/option_groups.h"
 #include "render/image_io.h"
 #include "render/render.h"
 
@@ -21,25 +20,19 @@ namespace fs = std::filesystem;
 namespace {
 
 struct RenderOptions {
-    std::string input, grid;
-    int voxels = 128;
+    InputOptions input;
+    FrameOptions frame;
+    OutputOptions output;
     std::string mode = "surface";
-    double iso = 0.0;
     std::string color, tf, preset;
     std::string range;            // "lo,hi" for --color; empty: from a preview
     double scale = 0.0;           // preset curvature scale; 0: from a preview
     double thicknessVoxels = 1.0;
     std::string colormap = "auto";
-    std::string filters = "bspline3";
-    std::string inside = "lower";
-    std::string size = "512x512";
-    std::string eye, target, up = "0,1,0";
-    double fovDegrees = 0.0, orthoWidth = 0.0;
     std::string aov;
-    std::string shading = "gooch";
     double stepVoxels = 0.5, refStepVoxels = 1.0, opacityCutoff = 0.99;
     int tileSize = 16;
-    std::string out, png, pixel;
+    std::string png, pixel;
 };
 
 std::vector<std::string> splitList(const std::string& s) {
@@ -77,28 +70,24 @@ curvature::Measure presetMeasure(const std::string& preset) {
     return curvature::Measure::Curvedness;
 }
 
-int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& global) {
-    CF_CHECK(ConfigError, !o.out.empty() || !o.pixel.empty(),
+void checkOptions(const RenderOptions& o) {
+    CF_CHECK(ConfigError, !o.output.out.empty() || !o.pixel.empty(),
              "--out FILE.exr is required [hint: or --pixel X,Y to only trace one pixel]");
     const int colourChoices = !o.color.empty() + !o.tf.empty() + !o.preset.empty();
     CF_CHECK(ConfigError, colourChoices <= 1, "give at most one of --color, --tf, --preset");
-    CF_CHECK(ConfigError, !(o.fovDegrees > 0.0 && o.orthoWidth > 0.0),
+    CF_CHECK(ConfigError, !(o.frame.fovDegrees > 0.0 && o.frame.orthoWidth > 0.0),
              "give one of --fov-degrees and --ortho-width, not both");
-    Manifest manifest("render", global);
-    manifest.recordOptions(app);
+}
 
-    const LoadedInput in =
-        manifest.phase("load", [&] { return loadInput(o.input, o.grid, o.voxels); });
-    if (!in.file.empty()) manifest.addInput(in.file, "input");
-    manifest.setParameter("input_description", in.description);
-    const openvdb::FloatGrid& grid = *in.grid;
-
+/// Everything of the frame but its transfer function.
+render::RenderSettings frameSettings(const RenderOptions& o, const openvdb::FloatGrid& grid,
+                                     const GlobalOptions& global) {
     render::RenderSettings s;
     s.mode = render::parseMode(o.mode);
-    s.iso = o.iso;
-    s.filters = curvature::FilterSet::fromSpec(o.filters);
-    s.inside = curvature::parseInside(o.inside);
-    s.shading = render::parseShading(o.shading);
+    s.iso = o.input.iso;
+    s.filters = o.frame.filterSet();
+    s.inside = curvature::parseInside(o.input.inside);
+    s.shading = o.frame.shadingMode();
     s.stepVoxels = o.stepVoxels;
     s.refineVoxels = std::min(s.refineVoxels, o.stepVoxels);
     s.refStepVoxels = o.refStepVoxels;
@@ -107,84 +96,80 @@ int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& 
     s.threads = global.effectiveThreads();
     s.aovs = splitList(o.aov);
     render::aovChannelNames(s.aovs);  // validate early
+    s.camera = o.frame.camera(grid);  // --eye/--target, or a view of the whole grid
+    return s;
+}
 
-    // Camera: --eye/--target, or a view of the whole grid.
-    const Eigen::Vector2i size = parseSize(o.size);
-    const Eigen::Vector3d up = parseVec3(o.up, "--up");
-    if (o.eye.empty() || o.target.empty()) {
-        CF_CHECK(ConfigError, o.eye.empty() && o.target.empty(),
-                 "give both --eye and --target, or neither (then the whole grid is framed)");
-        s.camera = autoCamera(grid, Eigen::Vector3d(0.6, 0.5, 1.0), up, size);
-    } else {
-        const Eigen::Vector3d eye = parseVec3(o.eye, "--eye"), target = parseVec3(o.target, "--target");
-        s.camera = o.orthoWidth > 0.0
-                       ? render::Camera::orthographic(eye, target, up, o.orthoWidth, size)
-                       : render::Camera::perspective(eye, target, up,
-                                                     o.fovDegrees > 0.0 ? o.fovDegrees : 30.0, size);
-    }
-
-    // Transfer function.
+/// --tf, a preset (default: total) or --color, with the scale or range they leave open taken
+/// from a preview of `grid`.
+render::TransferFunction transferFunction(const RenderOptions& o, const openvdb::FloatGrid& grid,
+                                          const render::RenderSettings& s, Manifest& manifest) {
     if (!o.tf.empty()) {
         manifest.addInput(o.tf, "transfer function");
-        s.transfer = render::TransferFunction::fromJsonFile(o.tf);
+        return render::TransferFunction::fromJsonFile(o.tf);
+    }
+    const std::string preset = o.preset.empty() && o.color.empty() ? "total" : o.preset;
+    if (!preset.empty()) {
+        double scale = o.scale;
+        if (!(scale > 0.0)) {
+            const auto r = render::visibleRange(grid, s, presetMeasure(preset));
+            // Margin above the 98th percentile: no contour line sits on the extremes.
+            scale = 1.25 * std::max(std::abs(r.first), std::abs(r.second));
+            if (preset == "gauss") scale = std::sqrt(scale);
+            if (!(scale > 0.0)) scale = 1.0 / grid.voxelSize()[0];
+        }
+        manifest.setParameter("preset_scale", scale);
+        return render::TransferFunction::preset(preset, scale, o.thicknessVoxels);
+    }
+    const curvature::Measure m = curvature::parseMeasure(o.color);
+    std::pair<double, double> range;
+    if (!o.range.empty()) {
+        range = parseRange(o.range);
     } else {
-        const std::string preset = o.preset.empty() && o.color.empty() ? "total" : o.preset;
-        if (!preset.empty()) {
-            double scale = o.scale;
-            if (!(scale > 0.0)) {
-                const auto r = render::visibleRange(grid, s, presetMeasure(preset));
-                // Margin above the 98th percentile: no contour line sits on the extremes.
-                scale = 1.25 * std::max(std::abs(r.first), std::abs(r.second));
-                if (preset == "gauss") scale = std::sqrt(scale);
-                if (!(scale > 0.0)) scale = 1.0 / grid.voxelSize()[0];
-            }
-            manifest.setParameter("preset_scale", scale);
-            s.transfer = render::TransferFunction::preset(preset, scale, o.thicknessVoxels);
-        } else {
-            const curvature::Measure m = curvature::parseMeasure(o.color);
-            std::pair<double, double> range;
-            if (!o.range.empty()) {
-                range = parseRange(o.range);
-            } else {
-                range = render::visibleRange(grid, s, m);
-                if (range.first < 0.0 && range.second > 0.0) {  // signed: symmetric about 0
-                    const double a = std::max(-range.first, range.second);
-                    range = {-a, a};
-                }
-                if (!(range.second > range.first)) range.second = range.first + 1.0;
-            }
-            manifest.setParameter("color_range", {range.first, range.second});
-            s.transfer = render::TransferFunction::colorBy(m, range.first, range.second, o.colormap);
+        range = render::visibleRange(grid, s, m);
+        if (range.first < 0.0 && range.second > 0.0) {  // signed: symmetric about 0
+            const double a = std::max(-range.first, range.second);
+            range = {-a, a};
         }
+        if (!(range.second > range.first)) range.second = range.first + 1.0;
     }
+    manifest.setParameter("color_range", {range.first, range.second});
+    return render::TransferFunction::colorBy(m, range.first, range.second, o.colormap);
+}
 
-    if (!o.pixel.empty()) {
-        const std::vector<std::string> p = splitList(o.pixel);
-        CF_CHECK(ConfigError, p.size() == 2, "--pixel must be X,Y, got '", o.pixel, "'");
-        int x = 0, y = 0;
-        try {
-            x = std::stoi(p[0]);
-            y = std::stoi(p[1]);
-        } catch (const std::exception&) {
-            throw ConfigError("--pixel must be two integers X,Y, got '" + o.pixel + "'");
-        }
-        std::vector<float> px;
-        const auto trace = render::tracePixel(grid, s, x, y, &px);
-        std::cout << "pixel " << x << "," << y << " (" << s.camera.describe() << ")\n"
-                  << render::formatTrace(trace) << "channels:";
-        const auto names = render::aovChannelNames(s.aovs);
-        for (std::size_t i = 0; i < px.size(); ++i) {
-            std::cout << " " << (i < 4 ? std::string(1, "RGBA"[i]) : names[i - 4]) << "=" << px[i];
-        }
-        std::cout << "\n";
-        if (o.out.empty()) return kExitOk;
+/// --pixel X,Y: the per-sample trace of one pixel and its channels on stdout.
+void tracePixel(const RenderOptions& o, const openvdb::FloatGrid& grid,
+                const render::RenderSettings& s) {
+    const std::vector<std::string> p = splitList(o.pixel);
+    CF_CHECK(ConfigError, p.size() == 2, "--pixel must be X,Y, got '", o.pixel, "'");
+    int x = 0, y = 0;
+    try {
+        x = std::stoi(p[0]);
+        y = std::stoi(p[1]);
+    } catch (const std::exception&) {
+        throw ConfigError("--pixel must be two integers X,Y, got '" + o.pixel + "'");
     }
+    std::vector<float> px;
+    const auto trace = render::tracePixel(grid, s, x, y, &px);
+    std::cout << "pixel " << x << "," << y << " (" << s.camera.describe() << ")\n"
+              << render::formatTrace(trace) << "channels:";
+    const auto names = render::aovChannelNames(s.aovs);
+    for (std::size_t i = 0; i < px.size(); ++i) {
+        std::cout << " " << (i < 4 ? std::string(1, "RGBA"[i]) : names[i - 4]) << "=" << px[i];
+    }
+    std::cout << "\n";
+}
 
+/// The frame, to the EXR (+ the PNG preview), its counters in manifest.json.
+void renderAndWrite(const RenderOptions& o, const LoadedInput& in,
+                    const render::RenderSettings& s, Manifest& manifest,
+                    const GlobalOptions& global) {
+    const openvdb::FloatGrid& grid = *in.grid;
     TerminalProgress progress(global.quiet);
     render::RenderStats stats;
     const render::Image image =
         manifest.phase("render", [&] { return render::render(grid, s, &stats, &progress); });
-    const fs::path out(o.out);
+    const fs::path out = o.output.path();
     const fs::path dir = out.parent_path().empty() ? fs::path(".") : out.parent_path();
     makeOutputDir(dir);
     render::ImageMetadata meta = render::renderMetadata(grid, s, &stats);
@@ -225,8 +210,22 @@ int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& 
                      (unsigned long long)stats.hits,
                      100.0 * stats.lengthSkippedWorld /
                          std::max(1e-300, stats.lengthSkippedWorld + stats.lengthMarchedWorld),
-                     o.out.c_str());
+                     o.output.out.c_str());
     }
+}
+
+int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    checkOptions(o);
+    Manifest manifest("render", global);
+    manifest.recordOptions(app);
+    const LoadedInput in = o.input.load(manifest, "input");
+    render::RenderSettings s = frameSettings(o, *in.grid, global);
+    s.transfer = transferFunction(o, *in.grid, s, manifest);
+    if (!o.pixel.empty()) {
+        tracePixel(o, *in.grid, s);
+        if (o.output.out.empty()) return kExitOk;
+    }
+    renderAndWrite(o, in, s, manifest, global);
     return kExitOk;
 }
 
@@ -234,17 +233,15 @@ int runRender(const RenderOptions& o, const CLI::App& app, const GlobalOptions& 
 
 Command addRenderCommand(CLI::App& parent, const GlobalOptions& global) {
     CLI::App* app = parent.add_subcommand(
-        "render", "raycast one frame (surface or volume mode, curvature transfer functions) to EXR");
+        "render", "raycast one frame (surface or volume mode, curvature transfer functions) to "
+                  "the EXR --out, with <stem>.manifest.json and manifest.json beside it");
     app->option_defaults()->always_capture_default();
     auto o = std::make_shared<RenderOptions>();
-    app->add_option("--input", o->input, "a .vdb, .nrrd/.nhdr, mesh (.obj/.ply/.off) or scene:NAME")
-        ->required();
-    app->add_option("--grid", o->grid, "grid name in a .vdb (default: the first float grid)");
-    app->add_option("--voxels", o->voxels, "voxels across a mesh input's longest side");
-    app->add_option("--mode", o->mode, "surface | volume");
-    app->add_option("--iso", o->iso, "isovalue (surface mode; default opacity ramp in volume mode)");
+    o->input.add(*app, InputOptions::Spec().inputRequired().voxels(128).iso(0.0).inside("lower"));
+    app->add_option("--mode", o->mode, "surface | volume (the default opacity ramp of volume "
+                                       "mode is centred on --iso)");
     app->add_option("--color", o->color, "colour by this measure (k1, k2, mean, gauss, total, ...)");
-    app->add_option("--tf", o->tf, "transfer function JSON file (README: Transfer-function JSON)");
+    app->add_option("--tf", o->tf, "transfer function JSON file (docs/render.md)");
     app->add_option("--preset", o->preset,
                     "transfer-function preset: k1 k2 mean gauss total flowline curvedness k1k2 "
                     "contours k1k2-contours npr total-contours (default: total)");
@@ -254,24 +251,21 @@ Command addRenderCommand(CLI::App& parent, const GlobalOptions& global) {
                     "curvature (1/world units) saturating a preset (default: from a preview)");
     app->add_option("--thickness-voxels", o->thicknessVoxels,
                     "contour thickness T of Eq. 5 in voxels (contour presets)");
-    app->add_option("--filters", o->filters, "filter set (bspline3, catmull-rom, ctmr-bspline3, ...)");
-    app->add_option("--inside", o->inside, "lower (SDFs) | higher (CT)");
-    app->add_option("--size", o->size, "image size WxH");
-    app->add_option("--eye", o->eye, "camera position x,y,z (world)");
-    app->add_option("--target", o->target, "look-at point x,y,z (world)");
-    app->add_option("--up", o->up, "up vector x,y,z");
-    app->add_option("--fov-degrees", o->fovDegrees, "perspective vertical field of view (default 30)");
-    app->add_option("--ortho-width", o->orthoWidth, "orthographic image width (world units)");
+    o->frame.add(*app, FrameOptions::Spec()
+                           .size("512x512")
+                           .explicitCamera()
+                           .up("0,1,0")
+                           .fixedView("0.6,0.5,1.0")
+                           .filters()
+                           .shading());
     app->add_option("--aov", o->aov,
                     "extra EXR channels: depth and measure names (k1,k2,mean,gauss,total,...)");
-    app->add_option("--shading", o->shading, "gooch | phong | none");
     app->add_option("--step-voxels", o->stepVoxels, "sample spacing along rays (voxels)");
     app->add_option("--ref-step-voxels", o->refStepVoxels,
                     "length the transfer-function opacities are defined for (voxels)");
     app->add_option("--opacity-cutoff", o->opacityCutoff, "early ray termination (volume mode)");
     app->add_option("--tile-size", o->tileSize, "pixels per tile edge");
-    app->add_option("--out", o->out,
-                    "output EXR (<stem>.manifest.json and manifest.json are written beside it)");
+    o->output.add(*app, OutputOptions::Spec());
     app->add_option("--png", o->png, "8-bit sRGB PNG preview");
     app->add_option("--pixel", o->pixel, "print the per-sample trace of pixel X,Y");
     return {app, [o, app, &global]() -> int { return runRender(*o, *app, global); }};

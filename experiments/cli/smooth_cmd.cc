@@ -16,7 +16,7 @@
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "experiments/cli/commands.h"
-#include "experiments/common/inputs.h"
+#include "experiments/common/option_groups.h"
 #include "levelset/evolver.h"
 #include "levelset/scenes.h"
 
@@ -27,30 +27,9 @@ namespace fs = std::filesystem;
 namespace {
 
 struct SmoothOptions {
-    std::string scene;
-    std::string input;
-    std::string grid;
-    double iso = std::nan("");
-    std::string inside = "higher";
-    int voxels = 128;
-    std::string method = "iso";
-    double conductance = levelset::EvolverParams{}.conductance;
-    int iterations = 0;
-    double time = 0.0;
-    double dtFactor = levelset::EvolverParams{}.dtFactor;
-    int saveEvery = 0;
-    int normalIterations = levelset::EvolverParams{}.normalIterations;
-    int regularizationIterations = levelset::EvolverParams{}.regularizationIterations;
-    int refitIterations = levelset::EvolverParams{}.refitIterations;
-    int renormIterations = levelset::EvolverParams{}.renormIterations;
-    int renormEvery = levelset::EvolverParams{}.renormEvery;
-    int normalEvery = 0;  // not given: the method's default (levelset::defaultNormalEvery)
-    std::string renormScheme = "method";  // the method's default (levelset::defaultRenormScheme)
-    int bandWidth = 0;
-    double rmsTolerance = 0.0;
-    double energyGrowth = levelset::StopRules{}.energyGrowthTolerance;
-    double volumeLoss = levelset::StopRules{}.volumeLossTolerance;
-    std::string out;
+    InputOptions input;
+    EvolverOptions evolver;
+    OutputOptions output;
 };
 
 void writeVdb(const fs::path& path, const openvdb::FloatGrid& grid,
@@ -89,41 +68,26 @@ std::string snapshotName(int iteration) {
     return s.str();
 }
 
-int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& global) {
-    CF_CHECK(ConfigError, o.scene.empty() != o.input.empty(),
+/// Options that only make sense together, checked before anything is loaded.
+void checkOptions(const SmoothOptions& o) {
+    CF_CHECK(ConfigError, o.input.scene.empty() != o.input.input.empty(),
              "give exactly one of --scene NAME[,key=value...] and --input FILE");
-    CF_CHECK(ConfigError, (o.iterations > 0) != (o.time > 0.0),
+    CF_CHECK(ConfigError, (o.evolver.iterations > 0) != (o.evolver.time > 0.0),
              "give exactly one of --iterations N and --time T");
-    CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
-    CF_CHECK(ConfigError, o.inside == "higher" || o.inside == "lower", "--inside '", o.inside,
-             "': expected lower or higher");
-    std::optional<levelset::RenormScheme> renormScheme;  // unset: the method's default
-    if (o.renormScheme != "method") renormScheme = levelset::parseRenormScheme(o.renormScheme);
-    Manifest manifest("smooth", global);
-    manifest.recordOptions(app);
+    CF_CHECK(ConfigError, o.output.saveEvery >= 0, "--save-every must be >= 0");
+    CF_CHECK(ConfigError, o.input.inside == "higher" || o.input.inside == "lower", "--inside '",
+             o.input.inside, "': expected lower or higher");
+}
 
-    // ---- input ----
-    const std::string source = o.scene.empty() ? o.input : "scene:" + o.scene;
-    LoadedInput in = manifest.phase("load", [&] { return loadInput(source, o.grid, o.voxels); });
-    if (!in.file.empty()) manifest.addInput(in.file, "input");
-    manifest.setParameter("input_description", in.description);
-    openvdb::FloatGrid::Ptr phi =
-        manifest.phase("to-level-set", [&] { return levelSetOf(in, o.iso, o.inside); });
-
-    levelset::EvolverParams params;
-    params.conductance = o.conductance;
-    params.dtFactor = o.dtFactor;
-    params.normalIterations = o.normalIterations;
-    params.regularizationIterations = o.regularizationIterations;
-    params.refitIterations = o.refitIterations;
-    params.renormIterations = o.renormIterations;
-    params.renormEvery = o.renormEvery;
-    if (app.get_option("--normal-every")->count() > 0) params.normalEvery = o.normalEvery;
-    params.renormScheme = renormScheme;
-    params.halfWidthVoxels = o.bandWidth;
-    params.threaded = global.effectiveThreads() > 1;
-    auto evolver = manifest.phase("setup", [&] { return levelset::makeEvolver(o.method, phi, params); });
-    // the values that ran, also where the method chose them
+/// The evolver on the input's level set, with the values that ran recorded (also those the
+/// method chose: its renormalisation scheme and normal cadence).
+std::unique_ptr<levelset::Evolver> buildEvolver(const SmoothOptions& o,
+                                                const levelset::EvolverParams& params,
+                                                Manifest& manifest) {
+    const LoadedInput in = o.input.load(manifest, "input");
+    openvdb::FloatGrid::Ptr phi = o.input.levelSet(in, manifest);
+    auto evolver = manifest.phase(
+        "setup", [&] { return levelset::makeEvolver(o.evolver.method, phi, params); });
     const levelset::EvolverParams& ran = evolver->params();
     manifest.setParameter("renorm-scheme", levelset::renormSchemeName(*ran.renormScheme));
     manifest.setParameter("normal-every", std::to_string(*ran.normalEvery));
@@ -131,16 +95,14 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     manifest.setParameter("stable_dt", evolver->stableDt());
     manifest.setParameter("band_half_width_voxels", evolver->halfWidthVoxels());
     manifest.setParameter("voxel_size", evolver->grid().voxelSize()[0]);
+    return evolver;
+}
 
-    levelset::StopRules rules;
-    rules.maxIterations = o.iterations;
-    rules.maxTime = o.time;
-    rules.rmsToleranceVoxels = o.rmsTolerance;
-    rules.energyGrowthTolerance = o.energyGrowth;
-    rules.volumeLossTolerance = o.volumeLoss;
-
-    const fs::path outDir = o.out, snapDir = outDir / "snapshots";
-    makeOutputDir(o.saveEvery > 0 ? snapDir : outDir);
+/// Evolve, writing stats.csv after every iteration and a snapshot every --save-every.
+levelset::RunResult evolve(const SmoothOptions& o, levelset::Evolver& evolver,
+                           Manifest& manifest, const GlobalOptions& global) {
+    const fs::path outDir = o.output.path(), snapDir = outDir / "snapshots";
+    makeOutputDir(o.output.saveEvery > 0 ? snapDir : outDir);
     std::string csv = csvHeader();
     TerminalProgress progress(global.quiet);
     double writeSeconds = 0.0;
@@ -149,20 +111,28 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
         WallTimer t;
         csv += csvRow(s);
         writeFileAtomically(outDir / "stats.csv", csv);
-        if (o.saveEvery > 0 && s.iteration % o.saveEvery == 0) {
-            writeVdb(snapDir / snapshotName(s.iteration), grid, s, o.method);
+        if (o.output.saveEvery > 0 && s.iteration % o.output.saveEvery == 0) {
+            writeVdb(snapDir / snapshotName(s.iteration), grid, s, o.evolver.method);
             manifest.addOutput(snapDir / snapshotName(s.iteration));
         }
         writeSeconds += t.seconds();
         return true;
     };
-    const levelset::RunResult result = levelset::run(*evolver, rules, hook, &progress);
+    const levelset::RunResult result =
+        levelset::run(evolver, o.evolver.stopRules(), hook, &progress);
     manifest.addPhaseSeconds("evolve", result.seconds);
     manifest.addPhaseSeconds("write", writeSeconds);
-    manifest.phase("write", [&] {
-        writeVdb(outDir / "final.vdb", evolver->grid(), result.last, o.method);
-    });
+    return result;
+}
 
+/// final.vdb, the results in manifest.json, and the summary line on stdout.
+void writeResults(const SmoothOptions& o, const levelset::Evolver& evolver,
+                  const levelset::RunResult& result, Manifest& manifest,
+                  const GlobalOptions& global) {
+    const fs::path outDir = o.output.path();
+    manifest.phase("write", [&] {
+        writeVdb(outDir / "final.vdb", evolver.grid(), result.last, o.evolver.method);
+    });
     auto& res = manifest.results();
     res["status"] = levelset::runStatusName(result.status);
     res["reason"] = result.reason;
@@ -181,13 +151,23 @@ int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& 
     manifest.addOutput(outDir / "final.vdb");
     manifest.write(outDir);
     if (!global.quiet) {
-        std::cout << std::setprecision(4) << "smooth " << o.method << ": "
+        std::cout << std::setprecision(4) << "smooth " << o.evolver.method << ": "
                   << levelset::runStatusName(result.status) << " (" << result.reason << "), "
                   << result.iterations << " iterations, time " << result.last.time
                   << ", energy " << result.initial.energy << " -> " << result.last.energy
                   << ", " << 1e3 * (result.iterations ? result.seconds / result.iterations : 0.0)
                   << " ms/iteration\n  " << (outDir / "final.vdb").string() << "\n";
     }
+}
+
+int runSmooth(const SmoothOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    checkOptions(o);
+    const levelset::EvolverParams params = o.evolver.params(global.effectiveThreads() > 1);
+    Manifest manifest("smooth", global);
+    manifest.recordOptions(app);
+    std::unique_ptr<levelset::Evolver> evolver = buildEvolver(o, params, manifest);
+    const levelset::RunResult result = evolve(o, *evolver, manifest, global);
+    writeResults(o, *evolver, result, manifest, global);
     return result.status == levelset::RunStatus::Ok ? kExitOk : kExitFailed;
 }
 
@@ -197,49 +177,16 @@ Command addSmoothCommand(CLI::App& parent, const GlobalOptions& global) {
     auto o = std::make_shared<SmoothOptions>();
     CLI::App* app = parent.add_subcommand(
         "smooth", "evolve a level set by a curvature flow (mcf, iso, aniso, fourth) and record "
-                  "every iteration");
+                  "every iteration in --out: stats.csv, final.vdb, snapshots/, manifest.json");
     app->option_defaults()->always_capture_default();
-    app->add_option("--scene", o->scene,
-                    "procedural scene NAME[,voxels=N,noise=A,seed=S,band=W] (sphere, torus, csg)");
-    app->add_option("--input", o->input, "a .vdb level set, a mesh (.obj/.ply/.off) or a scalar "
-                                         "volume (.nrrd/.nhdr, with --iso)");
-    app->add_option("--grid", o->grid, "grid name in a .vdb (default: the first float grid)");
-    app->add_option("--iso", o->iso, "isovalue of a scalar-volume input");
-    app->add_option("--inside", o->inside, "scalar volumes: lower|higher values inside (CT: higher)");
-    app->add_option("--voxels", o->voxels, "meshes: voxels across the longest side");
-    app->add_option("--method", o->method, "mcf, iso, aniso or fourth")
-        ->check(CLI::IsMember(levelset::methodNames()));
-    app->add_option("--conductance", o->conductance,
-                    "aniso: edge-stopping conductance mu (normal variation per voxel)");
-    app->add_option("--iterations", o->iterations, "stop after N iterations");
-    app->add_option("--time", o->time, "stop at simulated time T (world units^2)");
-    app->add_option("--dt-factor", o->dtFactor, "time step as a fraction of the stability bound");
-    app->add_option("--save-every", o->saveEvery, "write snapshots/NNNN.vdb every K iterations (0: none)");
-    app->add_option("--normal-iterations", o->normalIterations, "iso/aniso: normal diffusion sub-steps");
-    app->add_option("--regularization-iterations", o->regularizationIterations,
-                    "aniso: isotropic sub-steps before measuring the conductance");
-    app->add_option("--refit-iterations", o->refitIterations, "iso/aniso: refit sub-steps");
-    app->add_option("--renorm-iterations", o->renormIterations,
-                    "Eikonal renormalisation iterations per step (LevelSetTracker)");
-    app->add_option("--renorm-every", o->renormEvery,
-                    "iso/aniso: renormalise after every K-th iteration (and when the interface "
-                    "nears the band's edge)");
-    app->add_option("--normal-every", o->normalEvery,
-                    "iso/aniso: process the normals every K-th iteration and only refit phi to "
-                    "them in between (ITK's schedule; 1: every iteration); default (method): "
-                    "4 for iso, 1 otherwise")
-        ->default_str("method");
-    app->add_option("--renorm-scheme", o->renormScheme,
-                    "upwind scheme of the renormalisation: hjweno5, second (cheaper, more "
-                    "dissipative) or first; default (method): second for iso (lower error "
-                    "there), hjweno5 otherwise");
-    app->add_option("--band-width", o->bandWidth, "band half-width in voxels (0: derived)");
-    app->add_option("--rms-tol", o->rmsTolerance, "stop when the RMS change falls below (voxels)");
-    app->add_option("--energy-growth", o->energyGrowth,
-                    "diverged when energy exceeds (1 + this) x its minimum so far");
-    app->add_option("--volume-loss", o->volumeLoss,
-                    "collapsed when the volume changes by more than this fraction");
-    app->add_option("--out", o->out, "output folder")->required();
+    o->input.add(*app, InputOptions::Spec().scene().iso(std::nan("")).inside("higher").voxels(128));
+    o->evolver.add(*app, EvolverOptions::Spec()
+                             .method("iso")
+                             .checkMethod()
+                             .iterations(0)
+                             .flowParameters()
+                             .stopRules());
+    o->output.add(*app, OutputOptions::Spec().outRequired().saveEvery(0));
     return {app, [o, app, &global]() { return runSmooth(*o, *app, global); }};
 }
 
