@@ -24,8 +24,8 @@
 #include "curvature/util/error.h"
 #include "experiments/cli/commands.h"
 #include "experiments/common/crease_network.h"
-#include "experiments/common/inputs.h"
 #include "experiments/common/montage.h"
+#include "experiments/common/option_groups.h"
 #include "experiments/common/options.h"
 #include "experiments/common/sweep.h"
 #include "levelset/evolver.h"
@@ -40,25 +40,13 @@ namespace fs = std::filesystem;
 namespace {
 
 struct CreaseOptions {
-    std::string input = "scene:csg,voxels=48,noise=0.3,seed=7";
-    std::string grid;
-    double iso = std::nan("");
-    std::string inside = "higher";
-    int voxels = 96;
-    std::string method = "aniso";
-    int iterations = 40;
-    double conductance = levelset::EvolverParams{}.conductance;
-    double dtFactor = levelset::EvolverParams{}.dtFactor;
-    std::string size = "256x256";
+    InputOptions input;
+    EvolverOptions evolver;
+    FrameOptions frame;
+    OutputOptions output;
     double thresholdPerVoxel = 0.25;
     int minComponentVoxels = 8;
-    double colorMaxPerVoxel = 0.5;
-    std::string filters = "bspline3";
-    std::string shading = "gooch";
-    std::string view = "0.9,-1.4,1.0";
-    std::string out = "out/crease";
     bool noMovie = false;
-    int saveEvery = 10;
     bool resume = false;
 };
 
@@ -184,132 +172,160 @@ void writeSnapshot(const fs::path& file, const openvdb::FloatGrid& grid, int ite
     });
 }
 
-int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& global) {
-    Manifest manifest("experiment crease", global);
-    manifest.recordOptions(app);
-    const Eigen::Vector2i size = parseSize(o.size);
-    const Eigen::Vector3d viewDir = parseVec3(o.view, "--view");
-    const render::Shading shading = render::parseShading(o.shading);
-    CF_CHECK(ConfigError, o.iterations >= 1 && o.iterations <= 100000, "--iterations ",
-             o.iterations, ": expected 1..100000");
-    CF_CHECK(ConfigError, o.thresholdPerVoxel > 0 && o.colorMaxPerVoxel > 0,
-             "--threshold and --color-max must be positive");
+/// The state of one run, shared by its phases.
+struct CreaseRun {
+    fs::path outDir, framesDir, snapshotsDir;
+    std::string description;  ///< of the input
+    levelset::EvolverParams params;
+    std::unique_ptr<levelset::Evolver> evolver;
+    int normalEvery = 1;  ///< the method's; a resumed run continues at one of its multiples
+    render::RenderSettings frame;
+    CreaseNetworkOptions network;
+    std::vector<Row> rows;  ///< one per iteration done, 0 = the input
+    std::unique_ptr<levelset::RunReference> reference;  ///< set when resumed
+    std::vector<int> connectivityChanges;  ///< iterations where the crease count changed
+    levelset::RunResult result;
+    int signal = 0;  ///< that stopped the run; 0: none
+    double evolveSeconds = 0, renderSeconds = 0, measureSeconds = 0;
+    std::vector<int> montageIterations;
+    std::string movie;  ///< empty: not made
+    bool charts = false;
+    std::string report;
 
-    // ---- input ----
-    LoadedInput in = manifest.phase("load", [&] { return loadInput(o.input, o.grid, o.voxels); });
-    if (!in.file.empty()) manifest.addInput(in.file, "input");
-    manifest.setParameter("input_description", in.description);
-    openvdb::FloatGrid::Ptr phi =
-        manifest.phase("to-level-set", [&] { return levelSetOf(in, o.iso, o.inside); });
-    CF_CHECK(ConfigError, phi->hasUniformVoxels(), o.input,
+    bool interrupted(int iterations) const {
+        return signal != 0 && rows.back().step.iteration < iterations;
+    }
+};
+
+/// Options checked before anything is loaded.
+void checkOptions(const CreaseOptions& o) {
+    o.frame.imageSize();
+    o.frame.viewDirection();
+    o.frame.shadingMode();
+    CF_CHECK(ConfigError, o.evolver.iterations >= 1 && o.evolver.iterations <= 100000,
+             "--iterations ", o.evolver.iterations, ": expected 1..100000");
+    CF_CHECK(ConfigError, o.thresholdPerVoxel > 0 && o.frame.colorMax > 0,
+             "--threshold and --color-max must be positive");
+}
+
+/// The input's level set and the evolver on it; the fixed camera and transfer function of
+/// every frame (framed on the input, also when the run resumes).
+void prepareEvolverAndFrame(const CreaseOptions& o, CreaseRun& run, Manifest& manifest,
+                            const GlobalOptions& global) {
+    const LoadedInput in = o.input.load(manifest, "input");
+    run.description = in.description;
+    openvdb::FloatGrid::Ptr phi = o.input.levelSet(in, manifest);
+    CF_CHECK(ConfigError, phi->hasUniformVoxels(), o.input.input,
              ": the level set has non-cubic voxels; resample it first");
     const double dx = phi->voxelSize()[0];
+    run.params = o.evolver.params(global.effectiveThreads() > 1);
+    run.evolver = levelset::makeEvolver(o.evolver.method, phi, run.params);
+    CF_CHECK(ConfigError, o.output.saveEvery >= 0, "--save-every must be >= 0");
+    run.normalEvery = *run.evolver->params().normalEvery;
 
-    levelset::EvolverParams params;
-    params.conductance = o.conductance;
-    params.dtFactor = o.dtFactor;
-    std::unique_ptr<levelset::Evolver> evolver = levelset::makeEvolver(o.method, phi, params);
-    CF_CHECK(ConfigError, o.saveEvery >= 0, "--save-every must be >= 0");
-    const int normalEvery = *evolver->params().normalEvery;
-
-    // ---- fixed rendering parameters for the whole run ----
-    render::RenderSettings rs;
-    rs.camera = autoCamera(evolver->grid(), viewDir, Eigen::Vector3d(0, 0, 1), size);
+    render::RenderSettings& rs = run.frame;
+    rs.camera = o.frame.camera(run.evolver->grid());
     rs.mode = render::Mode::Surface;
     rs.iso = 0.0;
-    rs.filters = curvature::FilterSet::fromSpec(o.filters);
+    rs.filters = o.frame.filterSet();
     rs.inside = curvature::Inside::Lower;
     rs.transfer = render::TransferFunction::colorBy(curvature::Measure::Total, 0.0,
-                                                     o.colorMaxPerVoxel / dx, "sequential");
-    rs.shading = shading;
+                                                     o.frame.colorMax / dx, "sequential");
+    rs.shading = o.frame.shadingMode();
     rs.aovs = {"depth", "k1", "k2", "mean", "gauss", "total"};
     rs.threads = global.effectiveThreads();
+}
 
-    const fs::path outDir = o.out, framesDir = outDir / "frames",
-                   snapshotsDir = outDir / "snapshots";
-
-    // ---- resume: the rows, frames and snapshot of an earlier, interrupted run ----
-    std::vector<Row> rows;
-    std::unique_ptr<levelset::RunReference> reference;
-    if (o.resume) {
-        const fs::path previous = outDir / "manifest.json";
-        std::ifstream in(previous);
-        CF_CHECK(IoError, in, previous.string(),
-                 ": no earlier run to resume (run without --resume first)");
-        nlohmann::json before;
-        try {
-            in >> before;
-        } catch (const std::exception& e) {
-            throw IoError(detail::concat(previous.string(), ": not valid JSON (", e.what(), ")"));
-        }
-        const nlohmann::json& now = manifest.json()["parameters"];
-        for (const auto& [key, value] : now.items()) {
-            if (kResumableChanges.count(key) || key == "input_description") continue;
-            CF_CHECK(ConfigError, before["parameters"].contains(key) && before["parameters"][key] == value,
-                     "--resume: --", key, " ", value.dump(), " differs from the earlier run's ",
-                     before["parameters"].value(key, nlohmann::json()).dump(), " in ",
-                     previous.string());
-        }
-        rows = rowsFromCsv(outDir / "stats.csv");
-        CF_CHECK(IoError, !rows.empty(), (outDir / "stats.csv").string(), ": no rows to resume from");
-        const int k = latestSnapshot(snapshotsDir, rows.back().step.iteration, normalEvery);
-        CF_CHECK(IoError, k >= 0, snapshotsDir.string(), ": no snapshot to resume from (the run ",
-                 "saves one every --save-every iterations; ", o.method, " resumes at a multiple of ",
-                 normalEvery, ", where it processes its normals)");
-        CF_CHECK(ConfigError, k < o.iterations, "--resume: the run already has ", k,
-                 " iterations; give --iterations above ", k, " to continue it");
-        openvdb::io::File f((snapshotsDir / frameName(k, ".vdb")).string());
-        openvdb::FloatGrid::Ptr snap;
-        double time = 0, minEnergy = 0;
-        try {
-            f.open();
-            snap = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid("surface"));
-            f.close();
-            CF_CHECK(IoError, snap, "not a float grid");
-            time = snap->metaValue<double>(kMetaTime);
-            minEnergy = snap->metaValue<double>(kMetaMinEnergy);
-            CF_CHECK(IoError, snap->metaValue<int32_t>(kMetaIteration) == k, "iteration mismatch");
-        } catch (const std::exception& e) {
-            throw IoError(detail::concat((snapshotsDir / frameName(k, ".vdb")).string(),
-                                         ": cannot resume from this snapshot (", e.what(), ")"));
-        }
-        rows.resize(static_cast<std::size_t>(k) + 1);
-        removeAfter(framesDir, k);
-        removeAfter(snapshotsDir, k);
-        // a killed run can leave a half-written frame or snapshot under its temporary name
-        for (const fs::path& d : {outDir, framesDir, snapshotsDir}) removeStaleTemporaries(d);
-        writeFileAtomically(outDir / "stats.csv", csvText(rows));
-        // the camera above was framed on the input, exactly as in the first run
-        evolver = levelset::makeEvolver(o.method, snap, params);
-        evolver->resumeAt(k, time);
-        reference = std::make_unique<levelset::RunReference>();
-        reference->initial = rows.front().step;
-        reference->minEnergy = minEnergy;
-        manifest.setParameter("resumed_from_iteration", k);
+/// --resume: the earlier run's manifest must have the same options (but kResumableChanges);
+/// its rows up to the latest snapshot where the method processes its normals are kept, the
+/// frames and snapshots after it removed, and the evolver restarts from that snapshot.
+void resumeEarlierRun(const CreaseOptions& o, CreaseRun& run, Manifest& manifest) {
+    const fs::path previous = run.outDir / "manifest.json";
+    std::ifstream in(previous);
+    CF_CHECK(IoError, in, previous.string(),
+             ": no earlier run to resume (run without --resume first)");
+    nlohmann::json before;
+    try {
+        in >> before;
+    } catch (const std::exception& e) {
+        throw IoError(detail::concat(previous.string(), ": not valid JSON (", e.what(), ")"));
     }
-    makeOutputDir(framesDir);
-    if (o.saveEvery > 0) makeOutputDir(snapshotsDir);
+    const nlohmann::json& now = manifest.json()["parameters"];
+    for (const auto& [key, value] : now.items()) {
+        if (kResumableChanges.count(key) || key == "input_description") continue;
+        CF_CHECK(ConfigError, before["parameters"].contains(key) && before["parameters"][key] == value,
+                 "--resume: --", key, " ", value.dump(), " differs from the earlier run's ",
+                 before["parameters"].value(key, nlohmann::json()).dump(), " in ",
+                 previous.string());
+    }
+    run.rows = rowsFromCsv(run.outDir / "stats.csv");
+    CF_CHECK(IoError, !run.rows.empty(), (run.outDir / "stats.csv").string(),
+             ": no rows to resume from");
+    const int k = latestSnapshot(run.snapshotsDir, run.rows.back().step.iteration, run.normalEvery);
+    CF_CHECK(IoError, k >= 0, run.snapshotsDir.string(), ": no snapshot to resume from (the run ",
+             "saves one every --save-every iterations; ", o.evolver.method,
+             " resumes at a multiple of ", run.normalEvery, ", where it processes its normals)");
+    CF_CHECK(ConfigError, k < o.evolver.iterations, "--resume: the run already has ", k,
+             " iterations; give --iterations above ", k, " to continue it");
+    const fs::path snapshot = run.snapshotsDir / frameName(k, ".vdb");
+    openvdb::io::File f(snapshot.string());
+    openvdb::FloatGrid::Ptr snap;
+    double time = 0, minEnergy = 0;
+    try {
+        f.open();
+        snap = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid("surface"));
+        f.close();
+        CF_CHECK(IoError, snap, "not a float grid");
+        time = snap->metaValue<double>(kMetaTime);
+        minEnergy = snap->metaValue<double>(kMetaMinEnergy);
+        CF_CHECK(IoError, snap->metaValue<int32_t>(kMetaIteration) == k, "iteration mismatch");
+    } catch (const std::exception& e) {
+        throw IoError(detail::concat(snapshot.string(), ": cannot resume from this snapshot (",
+                                     e.what(), ")"));
+    }
+    run.rows.resize(static_cast<std::size_t>(k) + 1);
+    removeAfter(run.framesDir, k);
+    removeAfter(run.snapshotsDir, k);
+    // a killed run can leave a half-written frame or snapshot under its temporary name
+    for (const fs::path& d : {run.outDir, run.framesDir, run.snapshotsDir}) removeStaleTemporaries(d);
+    writeFileAtomically(run.outDir / "stats.csv", csvText(run.rows));
+    run.evolver = levelset::makeEvolver(o.evolver.method, snap, run.params);
+    run.evolver->resumeAt(k, time);
+    run.reference = std::make_unique<levelset::RunReference>();
+    run.reference->initial = run.rows.front().step;
+    run.reference->minEnergy = minEnergy;
+    manifest.setParameter("resumed_from_iteration", k);
+}
+
+/// The output folders, and (new runs) the record --resume needs should the run be killed.
+void prepareOutput(const CreaseOptions& o, CreaseRun& run, Manifest& manifest) {
+    makeOutputDir(run.framesDir);
+    if (o.output.saveEvery > 0) makeOutputDir(run.snapshotsDir);
     if (!o.resume) {
         // a run that is killed leaves this record (status "running") for --resume
         manifest.setStatus("running");
-        manifest.write(outDir);
+        manifest.write(run.outDir);
     }
-    CreaseNetworkOptions netOpt;
-    netOpt.thresholdPerVoxel = o.thresholdPerVoxel;
+    run.network.thresholdPerVoxel = o.thresholdPerVoxel;
     CF_CHECK(ConfigError, o.minComponentVoxels >= 1, "--min-component must be >= 1");
-    netOpt.minComponentVoxels = static_cast<std::size_t>(o.minComponentVoxels);
-    netOpt.filters = o.filters;
+    run.network.minComponentVoxels = static_cast<std::size_t>(o.minComponentVoxels);
+    run.network.filters = o.frame.filters;
+    for (std::size_t i = 1; i < run.rows.size(); ++i)
+        if (run.rows[i].network.components != run.rows[i - 1].network.components)
+            run.connectivityChanges.push_back(run.rows[i].step.iteration);
+}
 
-    std::vector<int> connectivityChanges;
-    for (std::size_t i = 1; i < rows.size(); ++i)
-        if (rows[i].network.components != rows[i - 1].network.components)
-            connectivityChanges.push_back(rows[i].step.iteration);
+/// Evolve; every iteration (and the input) is rendered, its crease network measured and its
+/// row written, with a snapshot every --save-every, at the last iteration and on a stop
+/// signal (Ctrl-C, kill -TERM: the iteration being written is finished, then the run stops).
+void evolveAndRender(const CreaseOptions& o, CreaseRun& run, const GlobalOptions& global) {
+    std::vector<Row>& rows = run.rows;
     TerminalProgress progress(global.quiet);
-    progress.begin("crease " + o.method, o.iterations + 1);
+    progress.begin("crease " + o.evolver.method, o.evolver.iterations + 1);
     if (!rows.empty()) progress.advance(static_cast<std::int64_t>(rows.size()));
-    levelset::StopRules rules;
-    rules.maxIterations = o.iterations - (rows.empty() ? 0 : rows.back().step.iteration);
-    double minEnergy = reference ? reference->minEnergy : HUGE_VAL;
+    levelset::StopRules rules = o.evolver.stopRules();
+    rules.maxIterations = o.evolver.iterations - (rows.empty() ? 0 : rows.back().step.iteration);
+    double minEnergy = run.reference ? run.reference->minEnergy : HUGE_VAL;
     gStopSignal.store(0);
     struct SignalGuard {
         void (*oldInt)(int), (*oldTerm)(int);
@@ -326,26 +342,27 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         row.step = st;
         WallTimer tr;
         render::RenderStats stats;
-        const render::Image img = render::render(grid, rs, &stats);
-        const std::string exrName = frameName(st.iteration, ".exr");
-        render::writeExr(framesDir / exrName, img, render::renderMetadata(grid, rs, &stats));
-        render::writePng(framesDir / frameName(st.iteration, ".png"), img);
+        const render::Image img = render::render(grid, run.frame, &stats);
+        render::writeExr(run.framesDir / frameName(st.iteration, ".exr"), img,
+                         render::renderMetadata(grid, run.frame, &stats));
+        render::writePng(run.framesDir / frameName(st.iteration, ".png"), img);
         row.renderSeconds = tr.seconds();
         WallTimer tm;
-        row.network = measureCreaseNetwork(grid, netOpt);
+        row.network = measureCreaseNetwork(grid, run.network);
         row.measureSeconds = tm.seconds();
         if (!rows.empty() && rows.back().network.components != row.network.components)
-            connectivityChanges.push_back(st.iteration);
+            run.connectivityChanges.push_back(st.iteration);
         rows.push_back(row);
         if (st.finite) minEnergy = std::min(minEnergy, st.energy);
         // snapshot first, then the row: a row always has its frame, and a kill between the two
         // costs at most this iteration, which --resume redoes
         const bool stopping = gStopSignal.load() != 0;
-        if (o.saveEvery > 0 && st.iteration > 0 &&
-            (st.iteration % o.saveEvery == 0 || st.iteration == o.iterations || stopping))
-            writeSnapshot(snapshotsDir / frameName(st.iteration, ".vdb"), grid, st.iteration,
+        if (o.output.saveEvery > 0 && st.iteration > 0 &&
+            (st.iteration % o.output.saveEvery == 0 || st.iteration == o.evolver.iterations ||
+             stopping))
+            writeSnapshot(run.snapshotsDir / frameName(st.iteration, ".vdb"), grid, st.iteration,
                           st.time, minEnergy);
-        writeFileAtomically(outDir / "stats.csv", csvText(rows));
+        writeFileAtomically(run.outDir / "stats.csv", csvText(rows));
         std::ostringstream status;
         status << "energy " << std::setprecision(4) << st.energy << ", creases "
                << row.network.components;
@@ -353,78 +370,87 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         progress.advance();
         return !stopping;
     };
-    levelset::RunResult result = levelset::run(*evolver, rules, hook, nullptr, reference.get());
+    run.result = levelset::run(*run.evolver, rules, hook, nullptr, run.reference.get());
     progress.end();
-    const int signal = gStopSignal.load();
-    if (result.status == levelset::RunStatus::Ok && rows.back().step.iteration < o.iterations) {
+    run.signal = gStopSignal.load();
+}
+
+/// Why a run that ended early stopped, and the wall time of each phase.
+void finishStatusAndTimes(const CreaseOptions& o, CreaseRun& run, Manifest& manifest) {
+    levelset::RunResult& result = run.result;
+    if (result.status == levelset::RunStatus::Ok &&
+        run.rows.back().step.iteration < o.evolver.iterations) {
         // the last saved snapshot is where --resume continues
-        const int saved = latestSnapshot(snapshotsDir, rows.back().step.iteration, normalEvery);
-        if (signal != 0) {
-            result.reason = detail::concat("interrupted by signal ", signal, " at iteration ",
-                                           rows.back().step.iteration);
+        const int saved =
+            latestSnapshot(run.snapshotsDir, run.rows.back().step.iteration, run.normalEvery);
+        if (run.signal != 0) {
+            result.reason = detail::concat("interrupted by signal ", run.signal, " at iteration ",
+                                           run.rows.back().step.iteration);
         }
         if (saved < 0) result.reason += "; no snapshot saved (--save-every 0): cannot resume";
     }
-    double evolveSeconds = 0, renderSeconds = 0, measureSeconds = 0;
-    for (const Row& r : rows) {
-        evolveSeconds += r.step.seconds;
-        renderSeconds += r.renderSeconds;
-        measureSeconds += r.measureSeconds;
+    for (const Row& r : run.rows) {
+        run.evolveSeconds += r.step.seconds;
+        run.renderSeconds += r.renderSeconds;
+        run.measureSeconds += r.measureSeconds;
     }
-    manifest.addPhaseSeconds("evolve", evolveSeconds);
-    manifest.addPhaseSeconds("render", renderSeconds);
-    manifest.addPhaseSeconds("crease-network", measureSeconds);
+    manifest.addPhaseSeconds("evolve", run.evolveSeconds);
+    manifest.addPhaseSeconds("render", run.renderSeconds);
+    manifest.addPhaseSeconds("crease-network", run.measureSeconds);
+}
 
-    // ---- montage of six snapshots (Fig. 10) ----
-    const int n = static_cast<int>(rows.size());
-    std::vector<render::Image> picks;
-    std::vector<std::string> labels;
-    std::vector<int> pickIterations;
+/// montage.png of six frames spread over the run (Fig. 10), movie.mp4 (with ffmpeg, unless
+/// --no-movie) and the charts of stats.csv.
+void writeMontageMovieAndCharts(const CreaseOptions& o, CreaseRun& run, Manifest& manifest) {
+    const int n = static_cast<int>(run.rows.size());
     for (int k = 0; k < std::min(6, n); ++k) {
         const int idx = (n <= 6) ? k : static_cast<int>(std::lround(k * (n - 1) / 5.0));
-        pickIterations.push_back(rows[idx].step.iteration);
+        run.montageIterations.push_back(run.rows[idx].step.iteration);
     }
     manifest.phase("montage", [&] {
-        for (int it : pickIterations) {
-            picks.push_back(render::readExr(framesDir / frameName(it, ".exr")));
+        std::vector<render::Image> picks;
+        std::vector<std::string> labels;
+        for (int it : run.montageIterations) {
+            picks.push_back(render::readExr(run.framesDir / frameName(it, ".exr")));
             labels.push_back(std::to_string(it));
         }
-        render::writePng(outDir / "montage.png", montage(picks, 3, labels), std::nullopt);
+        render::writePng(run.outDir / "montage.png", montage(picks, 3, labels), std::nullopt);
     });
-
-    // ---- movie (optional) and charts ----
-    std::string movie;
     if (!o.noMovie && runQuiet("command -v ffmpeg")) {
         manifest.phase("movie", [&] {
-            const fs::path tmp = outDir / ".movie.tmp.mp4";
+            const fs::path tmp = run.outDir / ".movie.tmp.mp4";
             const std::string cmd = "ffmpeg -y -loglevel error -framerate 10 -i " +
-                                    shellQuote((framesDir / "%04d.png").string()) +
+                                    shellQuote((run.framesDir / "%04d.png").string()) +
                                     " -pix_fmt yuv420p -vf " + shellQuote("pad=ceil(iw/2)*2:ceil(ih/2)*2") + " " +
                                     shellQuote(tmp.string());
             if (runQuiet(cmd)) {
-                fs::rename(tmp, outDir / "movie.mp4");
-                movie = (outDir / "movie.mp4").string();
+                fs::rename(tmp, run.outDir / "movie.mp4");
+                run.movie = (run.outDir / "movie.mp4").string();
             } else {
                 fs::remove(tmp);
             }
         });
     }
-    const bool charts =
-        manifest.phase("charts", [&] { return runPlot("crease", outDir / "stats.csv", outDir); });
+    run.charts = manifest.phase(
+        "charts", [&] { return runPlot("crease", run.outDir / "stats.csv", run.outDir); });
+}
 
-    // ---- report ----
+/// report.txt: what ran, how it ended, the energy and the crease network's course.
+void writeReport(const CreaseOptions& o, CreaseRun& run) {
+    const std::vector<Row>& rows = run.rows;
     const Row& last = rows.back();
-    const double perIterEvolve = rows.size() > 1 ? evolveSeconds / (rows.size() - 1) : 0.0;
-    const double perIterRender = renderSeconds / rows.size();
+    const double perIterEvolve = rows.size() > 1 ? run.evolveSeconds / (rows.size() - 1) : 0.0;
+    const double perIterRender = run.renderSeconds / rows.size();
     std::ostringstream rep;
     rep << std::setprecision(4);
     rep << "curvflow experiment crease\n"
-        << "  input        " << in.description << "\n"
-        << "  method       " << o.method << " (conductance " << o.conductance << ", dt "
-        << evolver->dt() << " = " << o.dtFactor << " x stable bound)\n"
-        << "  status       " << levelset::runStatusName(result.status) << ": " << result.reason
+        << "  input        " << run.description << "\n"
+        << "  method       " << o.evolver.method << " (conductance " << o.evolver.conductance
+        << ", dt " << run.evolver->dt() << " = " << o.evolver.dtFactor << " x stable bound)\n"
+        << "  status       " << levelset::runStatusName(run.result.status) << ": "
+        << run.result.reason << "\n"
+        << "  iterations   " << run.result.iterations << ", simulated time " << last.step.time
         << "\n"
-        << "  iterations   " << result.iterations << ", simulated time " << last.step.time << "\n"
         << "  energy       " << rows.front().step.energy << " -> " << last.step.energy
         << " (integral of kT^2 dA)\n"
         << "  creases      threshold " << o.thresholdPerVoxel << "/voxel: components "
@@ -432,58 +458,84 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
         << ", area fraction " << rows.front().network.areaFraction << " -> "
         << last.network.areaFraction << "\n"
         << "  connectivity changes at iterations";
-    if (connectivityChanges.empty()) rep << " (none)";
-    for (int it : connectivityChanges) rep << ' ' << it;
+    if (run.connectivityChanges.empty()) rep << " (none)";
+    for (int it : run.connectivityChanges) rep << ' ' << it;
     rep << "\n"
         << "  time/iter    evolve " << perIterEvolve << " s, render " << perIterRender
-        << " s, crease measure " << measureSeconds / rows.size() << " s\n"
-        << "  frames       " << (framesDir / "NNNN.exr").string() << " and .png (" << rows.size()
-        << " each)\n"
-        << "  montage      " << (outDir / "montage.png").string() << " (iterations";
-    for (int it : pickIterations) rep << ' ' << it;
+        << " s, crease measure " << run.measureSeconds / rows.size() << " s\n"
+        << "  frames       " << (run.framesDir / "NNNN.exr").string() << " and .png ("
+        << rows.size() << " each)\n"
+        << "  montage      " << (run.outDir / "montage.png").string() << " (iterations";
+    for (int it : run.montageIterations) rep << ' ' << it;
     rep << ")\n"
-        << "  movie        " << (movie.empty() ? std::string("(ffmpeg not installed)") : movie)
-        << "\n"
-        << "  stats        " << (outDir / "stats.csv").string() << "\n"
+        << "  movie        "
+        << (run.movie.empty() ? std::string("(ffmpeg not installed)") : run.movie) << "\n"
+        << "  stats        " << (run.outDir / "stats.csv").string() << "\n"
         << "  charts       "
-        << (charts ? (outDir / "crease.png").string() + ", .svg" : std::string("(not made)"))
+        << (run.charts ? (run.outDir / "crease.png").string() + ", .svg" : std::string("(not made)"))
         << "\n";
-    writeFileAtomically(outDir / "report.txt", rep.str());
+    run.report = rep.str();
+    writeFileAtomically(run.outDir / "report.txt", run.report);
+}
 
-    const bool interrupted = signal != 0 && rows.back().step.iteration < o.iterations;
+/// The results and every output in manifest.json.
+void writeManifest(const CreaseOptions& o, const CreaseRun& run, Manifest& manifest) {
+    const std::vector<Row>& rows = run.rows;
+    const bool interrupted = run.interrupted(o.evolver.iterations);
+    const std::string status =
+        interrupted ? "interrupted" : levelset::runStatusName(run.result.status);
     auto& res = manifest.results();
-    res["status"] = interrupted ? "interrupted" : levelset::runStatusName(result.status);
-    res["reason"] = result.reason;
-    res["iterations"] = result.iterations;
+    res["status"] = status;
+    res["reason"] = run.result.reason;
+    res["iterations"] = run.result.iterations;
     res["energy_initial"] = rows.front().step.energy;
-    res["energy_final"] = last.step.energy;
+    res["energy_final"] = rows.back().step.energy;
     res["crease_components_initial"] = rows.front().network.components;
-    res["crease_components_final"] = last.network.components;
-    res["connectivity_changes"] = connectivityChanges;
-    res["seconds_per_iteration_evolve"] = perIterEvolve;
-    res["seconds_per_iteration_render"] = perIterRender;
-    res["camera"] = rs.camera.describe();
-    manifest.setStatus(interrupted ? "interrupted" : levelset::runStatusName(result.status),
-                       result.reason);
+    res["crease_components_final"] = rows.back().network.components;
+    res["connectivity_changes"] = run.connectivityChanges;
+    res["seconds_per_iteration_evolve"] =
+        rows.size() > 1 ? run.evolveSeconds / (rows.size() - 1) : 0.0;
+    res["seconds_per_iteration_render"] = run.renderSeconds / rows.size();
+    res["camera"] = run.frame.camera.describe();
+    manifest.setStatus(status, run.result.reason);
     for (const Row& r : rows) {
-        manifest.addOutput(framesDir / frameName(r.step.iteration, ".exr"));
-        manifest.addOutput(framesDir / frameName(r.step.iteration, ".png"));
+        manifest.addOutput(run.framesDir / frameName(r.step.iteration, ".exr"));
+        manifest.addOutput(run.framesDir / frameName(r.step.iteration, ".png"));
     }
-    manifest.addOutput(outDir / "stats.csv");
-    manifest.addOutput(outDir / "montage.png");
-    manifest.addOutput(outDir / "report.txt");
-    if (!movie.empty()) manifest.addOutput(movie);
-    if (charts) manifest.addOutput(outDir / "crease.png");
-    if (o.saveEvery > 0) {
+    manifest.addOutput(run.outDir / "stats.csv");
+    manifest.addOutput(run.outDir / "montage.png");
+    manifest.addOutput(run.outDir / "report.txt");
+    if (!run.movie.empty()) manifest.addOutput(run.movie);
+    if (run.charts) manifest.addOutput(run.outDir / "crease.png");
+    if (o.output.saveEvery > 0) {
         for (const Row& r : rows) {
-            const fs::path snap = snapshotsDir / frameName(r.step.iteration, ".vdb");
+            const fs::path snap = run.snapshotsDir / frameName(r.step.iteration, ".vdb");
             if (fs::exists(snap)) manifest.addOutput(snap);
         }
     }
-    manifest.write(outDir);
-    if (!global.quiet) std::cout << rep.str();
-    if (interrupted) {
-        std::cerr << "curvflow: experiment crease: " << result.reason << "; continue with --resume\n";
+    manifest.write(run.outDir);
+}
+
+int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    Manifest manifest("experiment crease", global);
+    manifest.recordOptions(app);
+    checkOptions(o);
+    CreaseRun run;
+    run.outDir = o.output.path();
+    run.framesDir = run.outDir / "frames";
+    run.snapshotsDir = run.outDir / "snapshots";
+    prepareEvolverAndFrame(o, run, manifest, global);
+    if (o.resume) resumeEarlierRun(o, run, manifest);
+    prepareOutput(o, run, manifest);
+    evolveAndRender(o, run, global);
+    finishStatusAndTimes(o, run, manifest);
+    writeMontageMovieAndCharts(o, run, manifest);
+    writeReport(o, run);
+    writeManifest(o, run, manifest);
+    if (!global.quiet) std::cout << run.report;
+    if (run.interrupted(o.evolver.iterations)) {
+        std::cerr << "curvflow: experiment crease: " << run.result.reason
+                  << "; continue with --resume\n";
         return kExitFailed;
     }
     // a diverged or collapsed run is a result, reported with its own status
@@ -495,33 +547,29 @@ int runCrease(const CreaseOptions& o, const CLI::App& app, const GlobalOptions& 
 Command addCreaseExperiment(CLI::App& experiment, const GlobalOptions& global) {
     auto o = std::make_shared<CreaseOptions>();
     CLI::App* app = experiment.add_subcommand(
-        "crease", "crease-network evolution under curvature flow, rendered every iteration (Fig. 10)");
+        "crease", "crease-network evolution under curvature flow, every iteration rendered "
+                  "(Fig. 10): colour is total curvature, 0 .. --color-max per voxel; a "
+                  "snapshot is also saved at the last iteration");
     app->option_defaults()->always_capture_default();
-    app->add_option("--input", o->input,
-                    "scene:NAME[,key=value] (sphere, torus, csg), a .vdb level set, a mesh "
-                    "(.obj/.ply/.off) or a scalar volume (.nrrd, with --iso)");
-    app->add_option("--grid", o->grid, "grid name in a .vdb (default: the first float grid)");
-    app->add_option("--iso", o->iso, "isovalue of a scalar-volume input");
-    app->add_option("--inside", o->inside, "scalar volumes: lower|higher values inside (CT: higher)");
-    app->add_option("--voxels", o->voxels, "meshes: voxels across the longest side");
-    app->add_option("--method", o->method, "evolver: aniso, iso, mcf, fourth");
-    app->add_option("--iterations", o->iterations, "iterations to run (each one is rendered)");
-    app->add_option("--conductance", o->conductance, "anisotropic edge-stopping conductance mu");
-    app->add_option("--dt-factor", o->dtFactor, "time step as a fraction of the stability bound");
-    app->add_option("--size", o->size, "frame size WxH");
+    o->input.add(*app, InputOptions::Spec()
+                           .inputDefault("scene:csg,voxels=48,noise=0.3,seed=7")
+                           .iso(std::nan(""))
+                           .inside("higher")
+                           .voxels(96));
+    o->evolver.add(*app, EvolverOptions::Spec().method("aniso").iterations(40));
+    o->frame.add(*app, FrameOptions::Spec()
+                           .size("256x256")
+                           .view("0.9,-1.4,1.0")
+                           .fixedUp("0,0,1")
+                           .filters()
+                           .shading()
+                           .colorMax(0.5));
     app->add_option("--threshold", o->thresholdPerVoxel,
                     "total-curvature threshold of the crease network, 1/voxel");
     app->add_option("--min-component", o->minComponentVoxels,
                     "crease regions of fewer voxels are not counted");
-    app->add_option("--color-max", o->colorMaxPerVoxel,
-                    "total curvature (1/voxel) at the top of the colormap");
-    app->add_option("--filters", o->filters, "filter set for rendering and measuring");
-    app->add_option("--shading", o->shading, "gooch, phong or none");
-    app->add_option("--view", o->view, "direction from the object's centre to the eye x,y,z");
-    app->add_option("--out", o->out, "output folder");
+    o->output.add(*app, OutputOptions::Spec().out("out/crease").saveEvery(10));
     app->add_flag("--no-movie", o->noMovie, "do not encode movie.mp4 even when ffmpeg exists");
-    app->add_option("--save-every", o->saveEvery,
-                    "save snapshots/NNNN.vdb every K iterations and at the end (0: never)");
     app->add_flag("--resume", o->resume,
                   "continue the interrupted run in --out from its last snapshot (same options; "
                   "--iterations may grow)");

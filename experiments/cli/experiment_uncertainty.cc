@@ -16,9 +16,9 @@
 #include "curvature/util/atomic_file.h"
 #include "curvature/util/error.h"
 #include "experiments/cli/commands.h"
-#include "experiments/common/inputs.h"
 #include "experiments/common/isosurface_stats.h"
 #include "experiments/common/montage.h"
+#include "experiments/common/option_groups.h"
 #include "experiments/common/options.h"
 #include "render/image_io.h"
 #include "render/render.h"
@@ -30,19 +30,13 @@ namespace fs = std::filesystem;
 namespace {
 
 struct UncertaintyOptions {
-    std::string input;  // empty: the head CT from scripts/fetch-data
-    std::string grid;
+    InputOptions input;  // --input empty: the head CT from scripts/fetch-data
+    FrameOptions frame;  // --color-max 0: the median over the sweep of the 95th percentiles
+    OutputOptions output;
     std::string isovalues = "250:700:6";
-    std::string inside = "higher";
-    std::string filters = "bspline3";
     double threshold = 0.0;  // 1/world; 0: half the largest p95 over the sweep
-    double colorMax = 0.0;  // 1/world; 0: the median over the sweep of the 95th percentiles
     double widthVoxels = 1.0;
     double stepVoxels = 0.5;
-    std::string size = "256x256";
-    std::string view = "0,1,0.2";
-    std::string up = "0,0,1";
-    std::string out = "out/uncertainty";
     int columns = 3;
 };
 
@@ -86,30 +80,25 @@ std::string csvText(const std::vector<IsosurfaceStats>& stats, const std::vector
     return o.str();
 }
 
-int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const GlobalOptions& global) {
-    Manifest manifest("experiment uncertainty", global);
-    manifest.recordOptions(app);
-    const std::vector<double> iso = parseIsovalues(o.isovalues);
-    const Eigen::Vector2i size = parseSize(o.size);
-    const Eigen::Vector3d viewDir = parseVec3(o.view, "--view");
-    const Eigen::Vector3d up = parseVec3(o.up, "--up");
-    const curvature::Inside inside = curvature::parseInside(o.inside);
-    CF_CHECK(ConfigError, o.widthVoxels > 0 && o.stepVoxels > 0, "--width and --step must be > 0");
+/// The sweep's statistics, and the colour-map top and threshold they choose when not given.
+struct Measured {
+    std::vector<IsosurfaceStats> stats;
+    double kmax = 1.0, threshold = 1.0;
+};
 
-    const std::string input = o.input.empty() ? defaultHeadCt().string() : o.input;
-    LoadedInput in = manifest.phase("load", [&] { return loadInput(input, o.grid); });
-    if (!in.file.empty()) manifest.addInput(in.file, "volume");
-    manifest.setParameter("input_description", in.description);
-    const openvdb::FloatGrid& volume = *in.grid;
-
+/// Area and flowline curvature of every isosurface; a second pass when the threshold for
+/// the fraction above is chosen from the first.
+Measured measureSweep(const UncertaintyOptions& o, const openvdb::FloatGrid& volume,
+                      const std::vector<double>& iso, const std::string& input,
+                      Manifest& manifest) {
     IsosurfaceStatsOptions so;
-    so.inside = inside;
-    so.filters = o.filters;
-    std::vector<IsosurfaceStats> stats =
-        manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
+    so.inside = curvature::parseInside(o.input.inside);
+    so.filters = o.frame.filters;
+    Measured m;
+    m.stats = manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
     std::vector<double> p95;
     double totalArea = 0;
-    for (const auto& s : stats) {
+    for (const auto& s : m.stats) {
         p95.push_back(s.flowlineP95);
         totalArea += s.area;
     }
@@ -118,24 +107,31 @@ int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const Globa
     std::sort(p95.begin(), p95.end());
     const double p95Max = p95.back();
     // straight flowlines everywhere (p95 = 0) still need a colormap range
-    const double kmax = o.colorMax > 0               ? o.colorMax
-                        : p95[p95.size() / 2] > 0    ? p95[p95.size() / 2]
-                        : p95Max > 0                 ? p95Max
-                                                     : 1.0;
-    const double threshold = o.threshold > 0 ? o.threshold : (p95Max > 0 ? 0.5 * p95Max : 1.0);
-    manifest.setParameter("threshold_used", threshold);
-    manifest.setParameter("colormap_max_flowline", kmax);
-    if (threshold != so.flowlineThreshold) {  // second pass only for the fraction above
-        so.flowlineThreshold = threshold;
-        stats = manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
+    m.kmax = o.frame.colorMax > 0        ? o.frame.colorMax
+             : p95[p95.size() / 2] > 0   ? p95[p95.size() / 2]
+             : p95Max > 0                ? p95Max
+                                         : 1.0;
+    m.threshold = o.threshold > 0 ? o.threshold : (p95Max > 0 ? 0.5 * p95Max : 1.0);
+    manifest.setParameter("threshold_used", m.threshold);
+    manifest.setParameter("colormap_max_flowline", m.kmax);
+    if (m.threshold != so.flowlineThreshold) {  // second pass only for the fraction above
+        so.flowlineThreshold = m.threshold;
+        m.stats = manifest.phase("measure", [&] { return measureIsosurfaces(volume, iso, so); });
     }
+    return m;
+}
 
-    // one camera and one colour table for every isovalue
+/// One frame per isovalue, from one camera through one colour table: frames/NNN.exr, .png.
+std::vector<render::Image> renderFrames(const UncertaintyOptions& o,
+                                        const openvdb::FloatGrid& volume,
+                                        const std::vector<double>& iso, double kmax,
+                                        std::vector<double>& seconds, Manifest& manifest,
+                                        const GlobalOptions& global) {
     render::RenderSettings rs;
-    rs.camera = autoCamera(volume, viewDir, up, size);
+    rs.camera = o.frame.camera(volume);
     rs.mode = render::Mode::Volume;
-    rs.filters = curvature::FilterSet::fromSpec(o.filters);
-    rs.inside = inside;
+    rs.filters = o.frame.filterSet();
+    rs.inside = curvature::parseInside(o.input.inside);
     rs.shading = render::Shading::Phong;
     rs.stepVoxels = o.stepVoxels;
     rs.aovs = {"flowline", "gradmag"};
@@ -143,11 +139,9 @@ int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const Globa
     const render::TransferFunction colour =
         render::TransferFunction::colorBy(curvature::Measure::Flowline, 0.0, kmax, "sequential");
 
-    const fs::path outDir = o.out, framesDir = outDir / "frames";
+    const fs::path framesDir = o.output.path() / "frames";
     makeOutputDir(framesDir);
     std::vector<render::Image> frames;
-    std::vector<std::string> labels;
-    std::vector<double> seconds;
     TerminalProgress progress(global.quiet);
     progress.begin("uncertainty", static_cast<std::int64_t>(iso.size()));
     for (std::size_t i = 0; i < iso.size(); ++i) {
@@ -169,45 +163,80 @@ int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const Globa
         render::writePng(framesDir / (name.str() + ".png"), img);
         manifest.addOutput(framesDir / (name.str() + ".exr"));
         frames.push_back(img);
-        std::ostringstream label;
-        label << iso[i];
-        labels.push_back(label.str());
         progress.advance();
     }
     progress.end();
-    render::writePng(outDir / "montage.png", montage(frames, o.columns, labels), std::nullopt);
-    writeFileAtomically(outDir / "isovalues.csv", csvText(stats, seconds));
-    const bool charts = runPlot("uncertainty", outDir / "isovalues.csv", outDir);
+    return frames;
+}
 
-    std::size_t best = 0;
-    for (std::size_t i = 1; i < stats.size(); ++i)
-        if (stats[i].area > 0 && (stats[best].area == 0 || stats[i].flowlineMean < stats[best].flowlineMean))
-            best = i;
+/// report.txt: the sweep's table and its least uncertain isovalue (the least mean flowline
+/// curvature). @return the report's text
+std::string writeReport(const UncertaintyOptions& o, const std::string& description,
+                        const std::vector<double>& iso, const Measured& m, std::size_t best,
+                        bool charts) {
+    const fs::path outDir = o.output.path();
     std::ostringstream rep;
     rep << std::setprecision(4) << "curvflow experiment uncertainty\n"
-        << "  input      " << in.description << "\n"
+        << "  input      " << description << "\n"
         << "  isovalues  " << o.isovalues << " (" << iso.size() << "), flowline colormap 0.."
-        << kmax << " 1/world, threshold " << threshold << "\n"
+        << m.kmax << " 1/world, threshold " << m.threshold << "\n"
         << "  isovalue   area        mean kf     p95 kf      above\n";
-    for (const auto& s : stats) {
+    for (const auto& s : m.stats) {
         rep << "  " << std::left << std::setw(10) << s.isovalue << " " << std::setw(11) << s.area
             << " " << std::setw(11) << s.flowlineMean << " " << std::setw(11) << s.flowlineP95
             << " " << s.fractionAbove << std::right << "\n";
     }
-    rep << "  least uncertain isovalue: " << stats[best].isovalue << " (mean flowline curvature "
-        << stats[best].flowlineMean << ")\n"
+    rep << "  least uncertain isovalue: " << m.stats[best].isovalue << " (mean flowline curvature "
+        << m.stats[best].flowlineMean << ")\n"
         << "  montage    " << (outDir / "montage.png").string() << "\n"
         << "  table      " << (outDir / "isovalues.csv").string() << "\n"
         << "  charts     " << (charts ? (outDir / "uncertainty.png").string() : std::string("(not made)"))
         << "\n";
     writeFileAtomically(outDir / "report.txt", rep.str());
-    manifest.results()["least_uncertain_isovalue"] = stats[best].isovalue;
-    manifest.results()["threshold"] = threshold;
+    return rep.str();
+}
+
+int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const GlobalOptions& global) {
+    Manifest manifest("experiment uncertainty", global);
+    manifest.recordOptions(app);
+    const std::vector<double> iso = parseIsovalues(o.isovalues);
+    o.frame.imageSize();
+    o.frame.viewDirection();
+    o.frame.upVector();
+    curvature::parseInside(o.input.inside);
+    CF_CHECK(ConfigError, o.widthVoxels > 0 && o.stepVoxels > 0, "--width and --step must be > 0");
+
+    const std::string input = o.input.input.empty() ? defaultHeadCt().string() : o.input.input;
+    const LoadedInput in = o.input.load(manifest, "volume", input);
+    const Measured m = measureSweep(o, *in.grid, iso, input, manifest);
+    std::vector<double> seconds;
+    const std::vector<render::Image> frames =
+        renderFrames(o, *in.grid, iso, m.kmax, seconds, manifest, global);
+
+    const fs::path outDir = o.output.path();
+    std::vector<std::string> labels;
+    for (double v : iso) {
+        std::ostringstream label;
+        label << v;
+        labels.push_back(label.str());
+    }
+    render::writePng(outDir / "montage.png", montage(frames, o.columns, labels), std::nullopt);
+    writeFileAtomically(outDir / "isovalues.csv", csvText(m.stats, seconds));
+    const bool charts = runPlot("uncertainty", outDir / "isovalues.csv", outDir);
+    std::size_t best = 0;
+    for (std::size_t i = 1; i < m.stats.size(); ++i)
+        if (m.stats[i].area > 0 &&
+            (m.stats[best].area == 0 || m.stats[i].flowlineMean < m.stats[best].flowlineMean))
+            best = i;
+    const std::string report = writeReport(o, in.description, iso, m, best, charts);
+
+    manifest.results()["least_uncertain_isovalue"] = m.stats[best].isovalue;
+    manifest.results()["threshold"] = m.threshold;
     manifest.addOutput(outDir / "isovalues.csv");
     manifest.addOutput(outDir / "montage.png");
     manifest.setStatus("ok");
     manifest.write(outDir);
-    if (!global.quiet) std::cout << rep.str();
+    if (!global.quiet) std::cout << report;
     return kExitOk;
 }
 
@@ -216,26 +245,26 @@ int runUncertainty(const UncertaintyOptions& o, const CLI::App& app, const Globa
 Command addUncertaintyExperiment(CLI::App& experiment, const GlobalOptions& global) {
     auto o = std::make_shared<UncertaintyOptions>();
     CLI::App* app = experiment.add_subcommand(
-        "uncertainty", "flowline-curvature uncertainty across an isovalue sweep (Fig. 11)");
+        "uncertainty", "flowline-curvature uncertainty across an isovalue sweep (Fig. 11) of a "
+                       "scalar volume (without --input: the head CT, fetched by "
+                       "scripts/fetch-data); colour is flowline curvature, 0 .. --color-max "
+                       "1/world (0: the median of the sweep's 95th percentiles)");
     app->option_defaults()->always_capture_default();
-    app->add_option("--input", o->input, "scalar volume (.nrrd/.nhdr/.vdb); default: the head CT");
-    app->add_option("--grid", o->grid, "grid name in a .vdb");
+    o->input.add(*app, InputOptions::Spec().inside("higher"));
     app->add_option("--isovalues", o->isovalues, "sweep a:b:n (n isovalues from a to b)");
-    app->add_option("--inside", o->inside, "lower|higher values inside (CT: higher)");
-    app->add_option("--filters", o->filters, "filter set");
+    o->frame.add(*app, FrameOptions::Spec()
+                           .size("256x256")
+                           .view("0,1,0.2")
+                           .up("0,0,1")
+                           .filters()
+                           .colorMax(0.0));
     app->add_option("--threshold", o->threshold,
                     "flowline curvature (1/world) above which the surface counts as uncertain; "
                     "0: half the largest 95th percentile of the sweep");
-    app->add_option("--color-max", o->colorMax,
-                    "flowline curvature (1/world) at the top of the colormap; 0: the median of "
-                    "the sweep's 95th percentiles");
     app->add_option("--width", o->widthVoxels, "opacity ramp half-width, voxels");
     app->add_option("--step", o->stepVoxels, "ray step, voxels");
-    app->add_option("--size", o->size, "frame size WxH");
-    app->add_option("--view", o->view, "direction from the volume's centre to the eye x,y,z");
-    app->add_option("--up", o->up, "up vector x,y,z");
     app->add_option("--columns", o->columns, "montage columns");
-    app->add_option("--out", o->out, "output folder");
+    o->output.add(*app, OutputOptions::Spec().out("out/uncertainty"));
     return {app, [o, app, &global] { return runUncertainty(*o, *app, global); }};
 }
 
