@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "experiments/cli/commands.h"
+#include "experiments/common/option_groups.h"
 #include "experiments/common/sweep.h"
 
 namespace curvflow::experiments {
@@ -12,18 +13,18 @@ namespace curvflow::experiments {
 Command addCollectExperiment(CLI::App& experiment, const GlobalOptions& global) {
     struct Options {
         std::vector<std::string> shards;
-        std::string out;
+        OutputOptions output;
     };
     auto o = std::make_shared<Options>();
     CLI::App* app = experiment.add_subcommand(
         "collect", "merge the shard folders of a sweep (--task-index/--task-count runs) into one "
-                   "result; lists missing or failed tasks and exits 2");
+                   "result in --out; lists missing or failed tasks and exits 2");
     app->add_option("shards", o->shards, "shard output folders (each has sweep.json)")
         ->required();
-    app->add_option("--out", o->out, "folder for the merged result")->required();
+    o->output.add(*app, OutputOptions::Spec().outRequired());
     return {app, [o, &global]() {
                 std::vector<std::filesystem::path> dirs(o->shards.begin(), o->shards.end());
-                return collectSweep(dirs, o->out, global);
+                return collectSweep(dirs, o->output.path(), global);
             }};
 }
 

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -36,6 +37,7 @@
 #include "curvature/util/timer.h"
 #include "experiments/cli/commands.h"
 #include "experiments/common/montage.h"
+#include "experiments/common/option_groups.h"
 #include "experiments/common/options.h"
 #include "experiments/common/sweep.h"
 #include "render/image_io.h"
@@ -55,15 +57,14 @@ constexpr double kIso = 0.5;
 
 struct FiltersOptions {
     int resolution = 41;
-    std::string size = "128x128";
+    FrameOptions frame;                // --size, --color-max (0: from the exact curvature)
+    TimingOptions timing;              // --repeats
+    OutputOptions output;
     std::vector<std::string> sets;     // named sets or custom triples; empty: all named sets
     std::vector<std::string> triples;  // "0,3,3/1,2,2/2,0,2"
     bool nonInterpolating = false;
     bool noNamed = false, noDesigned = false;
     int probePoints = 20000;
-    int repeats = 3;
-    double colorMax = 0.0;
-    std::string out = "out/filters";
 };
 
 // ---- the designed filters ------------------------------------------------------------------
@@ -268,7 +269,7 @@ void runTask(TaskContext& t, const FiltersOptions& o, const GlobalOptions& globa
     const nlohmann::json& p = t.params();
     const FilterSet fs = FilterSet::fromSpec(p.at("filters").get<std::string>());
     const openvdb::FloatGrid& grid = mlVolume(o.resolution);
-    const Eigen::Vector2i size = parseSize(o.size);
+    const Eigen::Vector2i size = o.frame.imageSize();
 
     render::RenderSettings rs;
     rs.camera = topCamera(size);
@@ -310,7 +311,7 @@ void runTask(TaskContext& t, const FiltersOptions& o, const GlobalOptions& globa
     const std::vector<Eigen::Vector3d> pts = timingPoints(o.probePoints, o.resolution);
     curvature::Probe probe(grid, fs);
     double best = 1e300, sink = 0.0;
-    for (int r = 0; r <= o.repeats; ++r) {  // r = 0 warms caches
+    for (int r = 0; r <= o.timing.repeats; ++r) {  // r = 0 warms caches
         WallTimer timer;
         probe.visit([&](auto& pr) {
             for (const Eigen::Vector3d& x : pts) {
@@ -403,94 +404,106 @@ std::string fmt(double v, int digits = 4) {
     return o.str();
 }
 
-void finishFilters(const fs::path& dir, const nlohmann::json& parameters, Manifest& manifest) {
-    const CsvTable t = readCsv(dir / "filters.csv");
-    const std::size_t n = t.rows.size();
-    CF_CHECK(IoError, n > 0, (dir / "filters.csv").string(), ": no rows");
-    std::vector<std::size_t> order(n);
-    for (std::size_t i = 0; i < n; ++i) order[i] = i;
-    auto rms = [&](std::size_t i) {
-        const double v = t.number(i, "rms_error");
-        return std::isfinite(v) ? v : 1e300;
-    };
-    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return rms(a) < rms(b); });
-    std::vector<int> rank(n);
-    for (std::size_t r = 0; r < n; ++r) rank[order[r]] = static_cast<int>(r) + 1;
-    // Pareto front in (ns_per_probe, rms_error): no other task is at least as good in both
-    // and better in one
-    std::vector<bool> pareto(n, true);
-    for (std::size_t i = 0; i < n; ++i) {
-        for (std::size_t j = 0; j < n && pareto[i]; ++j) {
-            const double ti = t.number(i, "ns_per_probe"), tj = t.number(j, "ns_per_probe");
-            if (j != i && tj <= ti && rms(j) <= rms(i) && (tj < ti || rms(j) < rms(i))) pareto[i] = false;
-        }
-    }
-    {
-        std::ostringstream c;
-        c << "task,label,rank,pareto\n";
-        for (std::size_t i = 0; i < n; ++i) {
-            CsvRow r;
-            r << t.text(i, "task") << t.text(i, "label") << rank[i] << bool(pareto[i]);
-            for (std::size_t k = 0; k < r.cells().size(); ++k) c << (k ? "," : "") << r.cells()[k];
-            c << "\n";
-        }
-        writeFileAtomically(dir / "ranking.csv", c.str());
-        manifest.addOutput(dir / "ranking.csv");
-    }
+/// filters.csv ranked by RMS error, with the Pareto front in (ns per probe, RMS error): the
+/// tasks no other task matches in both and beats in one.
+struct Ranking {
+    std::size_t n = 0;
+    std::vector<std::size_t> order;  ///< task rows, best RMS first
+    std::vector<int> rank;           ///< of each row, 1 = best
+    std::vector<bool> pareto;
+    std::vector<std::size_t> named;  ///< the rows of named sets, in table order
+};
 
-    // montage: the best row above the worst row (labels: rank and RMS)
+Ranking rankTasks(const CsvTable& t, const std::function<double(std::size_t)>& rms) {
+    Ranking k;
+    k.n = t.rows.size();
+    const std::size_t n = k.n;
+    k.order.resize(n);
+    for (std::size_t i = 0; i < n; ++i) k.order[i] = i;
+    std::stable_sort(k.order.begin(), k.order.end(),
+                     [&](std::size_t a, std::size_t b) { return rms(a) < rms(b); });
+    k.rank.resize(n);
+    for (std::size_t r = 0; r < n; ++r) k.rank[k.order[r]] = static_cast<int>(r) + 1;
+    k.pareto.assign(n, true);
+    for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t j = 0; j < n && k.pareto[i]; ++j) {
+            const double ti = t.number(i, "ns_per_probe"), tj = t.number(j, "ns_per_probe");
+            if (j != i && tj <= ti && rms(j) <= rms(i) && (tj < ti || rms(j) < rms(i))) k.pareto[i] = false;
+        }
+    }
+    for (std::size_t i = 0; i < n; ++i)
+        if (t.text(i, "kind") == "named") k.named.push_back(i);
+    return k;
+}
+
+void writeRanking(const fs::path& dir, const CsvTable& t, const Ranking& k, Manifest& manifest) {
+    std::ostringstream c;
+    c << "task,label,rank,pareto\n";
+    for (std::size_t i = 0; i < k.n; ++i) {
+        CsvRow r;
+        r << t.text(i, "task") << t.text(i, "label") << k.rank[i] << bool(k.pareto[i]);
+        for (std::size_t j = 0; j < r.cells().size(); ++j) c << (j ? "," : "") << r.cells()[j];
+        c << "\n";
+    }
+    writeFileAtomically(dir / "ranking.csv", c.str());
+    manifest.addOutput(dir / "ranking.csv");
+}
+
+/// montage.png: the best row above the worst row (labels: rank and RMS); montage-named.png:
+/// the named sets side by side. @return the frames per row of montage.png
+std::size_t writeMontages(const fs::path& dir, const CsvTable& t, const Ranking& k,
+                          const std::function<double(std::size_t)>& rms, Manifest& manifest) {
     auto frameOf = [&](std::size_t i) {
         fs::path png = dir / t.text(i, "image");
         return render::readExr(png.replace_extension(".exr"));
     };
-    const std::size_t k = std::min<std::size_t>(6, (n + 1) / 2);
+    const std::size_t n = k.n;
+    const std::size_t perRow = std::min<std::size_t>(6, (n + 1) / 2);
     std::vector<render::Image> frames;
     std::vector<std::string> labels;
-    for (std::size_t r = 0; r < k; ++r) {
-        frames.push_back(frameOf(order[r]));
-        labels.push_back(std::to_string(r + 1) + " " + fmt(rms(order[r]), 3));
+    for (std::size_t r = 0; r < perRow; ++r) {
+        frames.push_back(frameOf(k.order[r]));
+        labels.push_back(std::to_string(r + 1) + " " + fmt(rms(k.order[r]), 3));
     }
-    for (std::size_t r = n - k; r < n; ++r) {
-        frames.push_back(frameOf(order[r]));
-        labels.push_back(std::to_string(r + 1) + " " + fmt(rms(order[r]), 3));
+    for (std::size_t r = n - perRow; r < n; ++r) {
+        frames.push_back(frameOf(k.order[r]));
+        labels.push_back(std::to_string(r + 1) + " " + fmt(rms(k.order[r]), 3));
     }
-    render::writePng(dir / "montage.png", montage(frames, static_cast<int>(k), labels));
+    render::writePng(dir / "montage.png", montage(frames, static_cast<int>(perRow), labels));
     manifest.addOutput(dir / "montage.png");
-    // the named sets side by side
-    std::vector<std::size_t> named;
-    for (std::size_t i = 0; i < n; ++i)
-        if (t.text(i, "kind") == "named") named.push_back(i);
-    if (!named.empty()) {
+    if (!k.named.empty()) {
         std::vector<render::Image> nf;
         std::vector<std::string> nl;
-        for (std::size_t i : named) {
+        for (std::size_t i : k.named) {
             nf.push_back(frameOf(i));
-            nl.push_back(std::to_string(rank[i]) + " " + fmt(rms(i), 3));
+            nl.push_back(std::to_string(k.rank[i]) + " " + fmt(rms(i), 3));
         }
         render::writePng(dir / "montage-named.png",
                          montage(nf, std::min<int>(4, static_cast<int>(nf.size())), nl));
         manifest.addOutput(dir / "montage-named.png");
     }
-    const bool chart = runPlot("filters", dir / "filters.csv", dir);
-    if (chart) {
-        manifest.addOutput(dir / "filters.png");
-        manifest.addOutput(dir / "filters.svg");
-    }
+    return perRow;
+}
 
-    // report
+/// report.md: the winner, the best 10, the named sets, the Pareto front and the worst 5.
+void writeReport(const fs::path& dir, const nlohmann::json& parameters, const CsvTable& t,
+                 const Ranking& k, const std::function<double(std::size_t)>& rms,
+                 std::size_t perRow, bool chart, Manifest& manifest) {
+    const std::size_t n = k.n;
+    const auto& order = k.order;
     std::ostringstream rep;
     const std::size_t w = order[0];
     std::size_t nDesign = 0;
     for (std::size_t i = 0; i < n; ++i) nDesign += t.text(i, "kind") == "design";
     auto line = [&](std::size_t i) {
         std::ostringstream l;
-        l << "| " << rank[i] << " | `" << t.text(i, "label") << "` | `" << t.text(i, "value_spec")
+        l << "| " << k.rank[i] << " | `" << t.text(i, "label") << "` | `" << t.text(i, "value_spec")
           << "` / `" << t.text(i, "d1_spec") << "` / `" << t.text(i, "d2_spec") << "` | "
           << t.text(i, "value_D") << "-D C" << t.text(i, "value_C") << " " << t.text(i, "value_A")
           << "-EF / C" << t.text(i, "d1_C") << " " << t.text(i, "d1_A") << "-EF / C"
           << t.text(i, "d2_C") << " " << t.text(i, "d2_A") << "-EF | " << t.text(i, "support")
           << " | " << fmt(rms(i)) << " | " << fmt(t.number(i, "max_error")) << " | "
-          << fmt(t.number(i, "ns_per_probe"), 3) << " | " << (pareto[i] ? "yes" : "") << " |\n";
+          << fmt(t.number(i, "ns_per_probe"), 3) << " | " << (k.pareto[i] ? "yes" : "") << " |\n";
         return l.str();
     };
     const std::string head =
@@ -527,25 +540,44 @@ void finishFilters(const fs::path& dir, const nlohmann::json& parameters, Manife
     rep << "\n\n## Best 10\n\n" << head;
     for (std::size_t r = 0; r < std::min<std::size_t>(10, n); ++r) rep << line(order[r]);
     rep << "\n## Named sets\n\n" << head;
-    for (std::size_t i : named) rep << line(i);
+    for (std::size_t i : k.named) rep << line(i);
     rep << "\n## Pareto front (ns per probe against RMS)\n\n" << head;
     for (std::size_t r = 0; r < n; ++r)
-        if (pareto[order[r]]) rep << line(order[r]);
+        if (k.pareto[order[r]]) rep << line(order[r]);
     rep << "\n## Worst 5\n\n" << head;
     for (std::size_t r = n > 5 ? n - 5 : 0; r < n; ++r) rep << line(order[r]);
     rep << "\nFiles: `filters.csv` (one row per task), `ranking.csv` (rank, Pareto flag), "
-           "`montage.png` (top row best " << k << ", bottom row worst " << k
+           "`montage.png` (top row best " << perRow << ", bottom row worst " << perRow
         << ", labelled rank and RMS), `montage-named.png` (the named sets in table order), "
         << (chart ? "`filters.png`/`.svg` (RMS against ns per probe, Pareto front marked), " : "")
         << "`tasks/NNNN/mean.png`.\n";
     writeFileAtomically(dir / "report.md", rep.str());
     manifest.addOutput(dir / "report.md");
+}
+
+void finishFilters(const fs::path& dir, const nlohmann::json& parameters, Manifest& manifest) {
+    const CsvTable t = readCsv(dir / "filters.csv");
+    CF_CHECK(IoError, !t.rows.empty(), (dir / "filters.csv").string(), ": no rows");
+    const std::function<double(std::size_t)> rms = [&](std::size_t i) {
+        const double v = t.number(i, "rms_error");
+        return std::isfinite(v) ? v : 1e300;
+    };
+    const Ranking k = rankTasks(t, rms);
+    writeRanking(dir, t, k, manifest);
+    const std::size_t perRow = writeMontages(dir, t, k, rms, manifest);
+    const bool chart = runPlot("filters", dir / "filters.csv", dir);
+    if (chart) {
+        manifest.addOutput(dir / "filters.png");
+        manifest.addOutput(dir / "filters.svg");
+    }
+    writeReport(dir, parameters, t, k, rms, perRow, chart, manifest);
+    const std::size_t w = k.order[0];
     manifest.results()["winner"] = t.text(w, "label");
     manifest.results()["winner_rms"] = rms(w);
-    for (std::size_t i : named) {
-        manifest.results()["rank_" + t.text(i, "label")] = rank[i];
+    for (std::size_t i : k.named) {
+        manifest.results()["rank_" + t.text(i, "label")] = k.rank[i];
     }
-    manifest.results()["tasks"] = n;
+    manifest.results()["tasks"] = k.n;
 }
 
 }  // namespace
@@ -554,10 +586,13 @@ Command addFiltersExperiment(CLI::App& experiment, const GlobalOptions& global) 
     auto opts = std::make_shared<FiltersOptions>();
     auto shard = std::make_shared<ShardOptions>();
     CLI::App* app = experiment.add_subcommand(
-        "filters", "every 4-sample filter triple and the named sets on Marschner–Lobb (Fig. 3)");
+        "filters", "every 4-sample filter triple and the named sets on Marschner–Lobb (Fig. 3): "
+                   "colour is mean curvature, -c .. c 1/world for c = --color-max (0: the 75th "
+                   "percentile of the exact |mean curvature| over the frame); ns per probe: "
+                   "the best of --repeats");
     app->add_option("--resolution", opts->resolution, "Marschner–Lobb samples per axis (odd, >= 9)")
         ->capture_default_str();
-    app->add_option("--size", opts->size, "image size WxH")->capture_default_str();
+    opts->frame.add(*app, FrameOptions::Spec().size("128x128").colorMax(0.0));
     app->add_option("--sets", opts->sets,
                     "only these filter sets (named or v/d1/d2 kernel specs), with --triples");
     app->add_option("--triples", opts->triples,
@@ -569,24 +604,18 @@ Command addFiltersExperiment(CLI::App& experiment, const GlobalOptions& global) 
     app->add_option("--probe-points", opts->probePoints, "points timed per task")
         ->capture_default_str()
         ->check(CLI::PositiveNumber);
-    app->add_option("--repeats", opts->repeats, "timed repetitions (best kept)")
-        ->capture_default_str()
-        ->check(CLI::PositiveNumber);
-    app->add_option("--color-max", opts->colorMax,
-                    "mean curvature (1/world) at the ends of the colormap; 0: the 75th percentile "
-                    "of |exact mean curvature| over the frame")
-        ->capture_default_str();
-    app->add_option("--out", opts->out, "output folder")->capture_default_str();
+    opts->timing.add(*app, TimingOptions::Spec().repeats(3).checkRepeats());
+    opts->output.add(*app, OutputOptions::Spec().out("out/filters"));
     shard->addTo(*app);
     registerSweepFinish("filters", finishFilters);
     return {app, [=, &global]() {
         CF_CHECK(ConfigError, opts->resolution >= 9 && opts->resolution % 2 == 1,
                  "--resolution ", opts->resolution, ": expected an odd number >= 9");
-        CF_CHECK(ConfigError, opts->colorMax >= 0, "--color-max must be >= 0");
-        const Eigen::Vector2i size = parseSize(opts->size);
+        CF_CHECK(ConfigError, opts->frame.colorMax >= 0, "--color-max must be >= 0");
+        const Eigen::Vector2i size = opts->frame.imageSize();
         Manifest manifest("experiment filters", global);
         manifest.recordOptions(*app);
-        const double colorMax = opts->colorMax > 0 ? opts->colorMax : autoColorMax(size);
+        const double colorMax = opts->frame.colorMax > 0 ? opts->frame.colorMax : autoColorMax(size);
         manifest.setParameter("color_max_used", colorMax);
         SweepDefinition def;
         def.experiment = "filters";
@@ -598,7 +627,7 @@ Command addFiltersExperiment(CLI::App& experiment, const GlobalOptions& global) 
         def.parameters["color_max_used"] = colorMax;
         const FiltersOptions o = *opts;
         def.run = [o, &global, colorMax](TaskContext& t) { runTask(t, o, global, colorMax); };
-        return runSweep(def, finishFilters, *shard, opts->out, manifest, global);
+        return runSweep(def, finishFilters, *shard, opts->output.path(), manifest, global);
     }};
 }
 

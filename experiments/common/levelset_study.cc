@@ -470,103 +470,161 @@ void addCharts(const fs::path& dir, const std::vector<std::string>& stems, Manif
     }
 }
 
+/// The sphere under mean-curvature flow: error against dx and the observed orders.
+/// @return false when mcf.csv has no rows
+bool reportMcf(const fs::path& mcfCsv, std::ostringstream& md, json& results) {
+    if (!hasRows(mcfCsv)) return false;
+    const CsvTable mcf = readCsv(mcfCsv);
+    std::vector<std::size_t> order(mcf.rows.size());
+    for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+        return mcf.number(a, "dx") > mcf.number(b, "dx");
+    });
+    std::vector<double> dx, eMean, eVol, eArea;
+    md << "## Sphere under mean-curvature flow, r(T)^2 = 1 - 4T\n\n"
+       << "| voxels | dx | T | iterations | radius (zero crossing) | error | error "
+          "(volume) | error (area) | error at t=0 | s/iteration |\n"
+       << "|---|---|---|---|---|---|---|---|---|---|\n";
+    for (std::size_t i : order) {
+        dx.push_back(mcf.number(i, "dx"));
+        eMean.push_back(mcf.number(i, "error_mean"));
+        eVol.push_back(mcf.number(i, "error_volume"));
+        eArea.push_back(mcf.number(i, "error_area"));
+        md << "| " << mcf.text(i, "voxels") << " | " << num(dx.back()) << " | "
+           << num(mcf.number(i, "time")) << " | " << mcf.text(i, "iterations") << " | "
+           << num(mcf.number(i, "radius_mean"), 6) << " | " << num(eMean.back()) << " | "
+           << num(eVol.back()) << " | " << num(eArea.back()) << " | "
+           << num(mcf.number(i, "initial_error_mean")) << " | "
+           << num(mcf.number(i, "seconds_per_iteration")) << " |\n";
+    }
+    const auto oMean = observedOrders(dx, eMean), oVol = observedOrders(dx, eVol),
+               oArea = observedOrders(dx, eArea);
+    md << "\nObserved orders between successive resolutions (radius from the zero crossing "
+          "/ the enclosed volume / the area):";
+    for (std::size_t i = 0; i < oMean.size(); ++i) {
+        md << (i ? ";" : "") << " " << num(oMean[i]) << " / " << num(oVol[i]) << " / "
+           << num(oArea[i]);
+    }
+    md << "\n\n";
+    results["levelset"]["mcf_orders_mean_radius"] = oMean;
+    results["levelset"]["mcf_orders_volume_radius"] = oVol;
+    results["levelset"]["mcf_orders_area_radius"] = oArea;
+    results["levelset"]["mcf_errors_mean_radius"] = eMean;
+    return true;
+}
+
+/// The isotropic flow's radius drift on a clean sphere. @return false when there are no rows
+bool reportDrift(const fs::path& driftCsv, std::ostringstream& md, json& results) {
+    if (!hasRows(driftCsv)) return false;
+    const CsvTable d = readCsv(driftCsv);
+    md << "## Isotropic flow on a clean sphere (radius drift)\n\n"
+       << "| voxels | iterations | drift (voxels) | volume change | s/iteration |\n"
+       << "|---|---|---|---|---|\n";
+    json drift = json::object();
+    for (std::size_t i = 0; i < d.rows.size(); ++i) {
+        md << "| " << d.text(i, "voxels") << " | " << d.text(i, "iterations") << " | "
+           << num(d.number(i, "drift_voxels")) << " | " << num(d.number(i, "volume_change"))
+           << " | " << num(d.number(i, "seconds_per_iteration")) << " |\n";
+        drift[d.text(i, "voxels")] = d.number(i, "drift_voxels");
+    }
+    md << "\n";
+    results["levelset"]["iso_drift_voxels"] = drift;
+    return true;
+}
+
+/// Edge retention on the noisy csg against the conductance. @return false without rows
+bool reportEdges(const fs::path& edgesCsv, std::ostringstream& md, json& results) {
+    if (!hasRows(edgesCsv)) return false;
+    const CsvTable d = readCsv(edgesCsv);
+    md << "## Edge retention on the noisy csg (anisotropic flow against conductance)\n\n"
+       << "Distances to the clean shape in voxels; faces: > " << kFaceZoneVoxels
+       << " voxels from every sharp edge, edges: within " << kEdgeZoneVoxels
+       << ". Clean discretisation: faces " << num(d.number(0, "face_rms_clean"))
+       << ", edges " << num(d.number(0, "edge_rms_clean")) << ", convex offset "
+       << num(d.number(0, "convex_offset_clean")) << "; noisy input: faces "
+       << num(d.number(0, "face_rms_before")) << ", edges "
+       << num(d.number(0, "edge_rms_before")) << ".\n\n"
+       << "| method | mu | face RMS | edge RMS | convex edge offset | concave edge offset "
+          "| s/iteration |\n|---|---|---|---|---|---|---|\n";
+    json rows = json::array();
+    for (std::size_t i = 0; i < d.rows.size(); ++i) {
+        md << "| " << d.text(i, "method") << " | " << d.text(i, "conductance") << " | "
+           << num(d.number(i, "face_rms")) << " | " << num(d.number(i, "edge_rms")) << " | "
+           << num(d.number(i, "convex_offset")) << " | "
+           << num(d.number(i, "concave_offset")) << " | "
+           << num(d.number(i, "seconds_per_iteration")) << " |\n";
+        rows.push_back({{"method", d.text(i, "method")},
+                        {"conductance", d.text(i, "conductance")},
+                        {"face_rms_voxels", d.number(i, "face_rms")},
+                        {"edge_rms_voxels", d.number(i, "edge_rms")},
+                        {"convex_offset_voxels", d.number(i, "convex_offset")}});
+    }
+    md << "\n";
+    results["levelset"]["edges"] = rows;
+    return true;
+}
+
+/// The stability sweep (dt = factor x stableDt()) and each method's bounded range, with its
+/// chart. @return false without rows
+bool reportStability(const fs::path& dir, const fs::path& stabCsv, std::ostringstream& md,
+                     json& results, Manifest& manifest) {
+    if (!hasRows(stabCsv)) return false;
+    const CsvTable s = readCsv(stabCsv);
+    md << "## Stability: dt = factor x stableDt()\n\n"
+       << "Energy rise: the largest ratio of the energy to its running minimum (the "
+          "run is diverged when it exceeds 1 + --stability-energy-growth).\n\n"
+       << "| method | factor | dt | status | reason | largest energy rise |\n"
+       << "|---|---|---|---|---|---|\n";
+    std::map<std::string, std::pair<double, double>> limits;  // largest ok, smallest not
+    std::vector<std::string> methods;
+    for (std::size_t i = 0; i < s.rows.size(); ++i) {
+        const std::string m = s.text(i, "method");
+        const double f = s.number(i, "factor");
+        if (!limits.count(m)) {
+            methods.push_back(m);
+            limits[m] = {0.0, std::numeric_limits<double>::infinity()};
+        }
+        if (s.number(i, "bounded") > 0.5) {
+            limits[m].first = std::max(limits[m].first, f);
+        } else {
+            limits[m].second = std::min(limits[m].second, f);
+        }
+        md << "| " << m << " | " << num(f) << " | " << num(s.number(i, "dt")) << " | "
+           << s.text(i, "status") << " | " << s.text(i, "reason") << " | "
+           << num(s.number(i, "energy_rise")) << " |\n";
+    }
+    md << "\n";
+    for (const std::string& m : methods) {
+        const auto [ok, bad] = limits[m];
+        md << "- " << m << ": bounded up to " << num(ok) << " x its bound, "
+           << (std::isinf(bad) ? std::string("no failure in the range")
+                               : "fails from " + num(bad) + " x")
+           << (bad < ok ? " (not monotone: some smaller factor failed)" : "") << "\n";
+        results["stability"][m] = {{"largest_bounded_factor", ok},
+                                   {"smallest_failing_factor",
+                                    std::isinf(bad) ? json(nullptr) : json(bad)}};
+    }
+    md << "\nITK is not part of this build, so its fourth-order filters' own time-step "
+          "limits are not shown beside ours.\n\n";
+    if (runPlot("stability", stabCsv, dir)) {
+        addCharts(dir, {"stability", "stability_speed"}, manifest);
+    } else {
+        md << "(no stability chart: python3 with matplotlib not found or the script "
+              "failed)\n\n";
+    }
+    return true;
+}
+
 }  // namespace
 
 void finishLevelsetStudy(const fs::path& dir, const json& parameters, Manifest& manifest) {
     std::ostringstream md;
     md << "# Level sets and stability\n\n";
     json& results = manifest.results();
-    bool any = false;
-
     const fs::path mcfCsv = dir / (std::string(kMcfTable) + ".csv");
-    if (hasRows(mcfCsv)) {
-        any = true;
-        const CsvTable mcf = readCsv(mcfCsv);
-        std::vector<std::size_t> order(mcf.rows.size());
-        for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-        std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-            return mcf.number(a, "dx") > mcf.number(b, "dx");
-        });
-        std::vector<double> dx, eMean, eVol, eArea;
-        md << "## Sphere under mean-curvature flow, r(T)^2 = 1 - 4T\n\n"
-           << "| voxels | dx | T | iterations | radius (zero crossing) | error | error "
-              "(volume) | error (area) | error at t=0 | s/iteration |\n"
-           << "|---|---|---|---|---|---|---|---|---|---|\n";
-        for (std::size_t i : order) {
-            dx.push_back(mcf.number(i, "dx"));
-            eMean.push_back(mcf.number(i, "error_mean"));
-            eVol.push_back(mcf.number(i, "error_volume"));
-            eArea.push_back(mcf.number(i, "error_area"));
-            md << "| " << mcf.text(i, "voxels") << " | " << num(dx.back()) << " | "
-               << num(mcf.number(i, "time")) << " | " << mcf.text(i, "iterations") << " | "
-               << num(mcf.number(i, "radius_mean"), 6) << " | " << num(eMean.back()) << " | "
-               << num(eVol.back()) << " | " << num(eArea.back()) << " | "
-               << num(mcf.number(i, "initial_error_mean")) << " | "
-               << num(mcf.number(i, "seconds_per_iteration")) << " |\n";
-        }
-        const auto oMean = observedOrders(dx, eMean), oVol = observedOrders(dx, eVol),
-                   oArea = observedOrders(dx, eArea);
-        md << "\nObserved orders between successive resolutions (radius from the zero crossing "
-              "/ the enclosed volume / the area):";
-        for (std::size_t i = 0; i < oMean.size(); ++i) {
-            md << (i ? ";" : "") << " " << num(oMean[i]) << " / " << num(oVol[i]) << " / "
-               << num(oArea[i]);
-        }
-        md << "\n\n";
-        results["levelset"]["mcf_orders_mean_radius"] = oMean;
-        results["levelset"]["mcf_orders_volume_radius"] = oVol;
-        results["levelset"]["mcf_orders_area_radius"] = oArea;
-        results["levelset"]["mcf_errors_mean_radius"] = eMean;
-    }
-
-    const fs::path driftCsv = dir / (std::string(kDriftTable) + ".csv");
-    if (hasRows(driftCsv)) {
-        any = true;
-        const CsvTable d = readCsv(driftCsv);
-        md << "## Isotropic flow on a clean sphere (radius drift)\n\n"
-           << "| voxels | iterations | drift (voxels) | volume change | s/iteration |\n"
-           << "|---|---|---|---|---|\n";
-        json drift = json::object();
-        for (std::size_t i = 0; i < d.rows.size(); ++i) {
-            md << "| " << d.text(i, "voxels") << " | " << d.text(i, "iterations") << " | "
-               << num(d.number(i, "drift_voxels")) << " | " << num(d.number(i, "volume_change"))
-               << " | " << num(d.number(i, "seconds_per_iteration")) << " |\n";
-            drift[d.text(i, "voxels")] = d.number(i, "drift_voxels");
-        }
-        md << "\n";
-        results["levelset"]["iso_drift_voxels"] = drift;
-    }
-
-    const fs::path edgesCsv = dir / (std::string(kEdgesTable) + ".csv");
-    if (hasRows(edgesCsv)) {
-        any = true;
-        const CsvTable d = readCsv(edgesCsv);
-        md << "## Edge retention on the noisy csg (anisotropic flow against conductance)\n\n"
-           << "Distances to the clean shape in voxels; faces: > " << kFaceZoneVoxels
-           << " voxels from every sharp edge, edges: within " << kEdgeZoneVoxels
-           << ". Clean discretisation: faces " << num(d.number(0, "face_rms_clean"))
-           << ", edges " << num(d.number(0, "edge_rms_clean")) << ", convex offset "
-           << num(d.number(0, "convex_offset_clean")) << "; noisy input: faces "
-           << num(d.number(0, "face_rms_before")) << ", edges "
-           << num(d.number(0, "edge_rms_before")) << ".\n\n"
-           << "| method | mu | face RMS | edge RMS | convex edge offset | concave edge offset "
-              "| s/iteration |\n|---|---|---|---|---|---|---|\n";
-        json rows = json::array();
-        for (std::size_t i = 0; i < d.rows.size(); ++i) {
-            md << "| " << d.text(i, "method") << " | " << d.text(i, "conductance") << " | "
-               << num(d.number(i, "face_rms")) << " | " << num(d.number(i, "edge_rms")) << " | "
-               << num(d.number(i, "convex_offset")) << " | "
-               << num(d.number(i, "concave_offset")) << " | "
-               << num(d.number(i, "seconds_per_iteration")) << " |\n";
-            rows.push_back({{"method", d.text(i, "method")},
-                            {"conductance", d.text(i, "conductance")},
-                            {"face_rms_voxels", d.number(i, "face_rms")},
-                            {"edge_rms_voxels", d.number(i, "edge_rms")},
-                            {"convex_offset_voxels", d.number(i, "convex_offset")}});
-        }
-        md << "\n";
-        results["levelset"]["edges"] = rows;
-    }
+    bool any = reportMcf(mcfCsv, md, results);
+    any = reportDrift(dir / (std::string(kDriftTable) + ".csv"), md, results) || any;
+    any = reportEdges(dir / (std::string(kEdgesTable) + ".csv"), md, results) || any;
     if (any) {
         if (runPlot("levelset_convergence", mcfCsv, dir)) {
             addCharts(dir, {"levelset_mcf", "levelset_mcf_speed", "levelset_drift",
@@ -577,54 +635,8 @@ void finishLevelsetStudy(const fs::path& dir, const json& parameters, Manifest& 
                   "failed)\n\n";
         }
     }
-
-    const fs::path stabCsv = dir / (std::string(kStabilityTable) + ".csv");
-    if (hasRows(stabCsv)) {
-        const CsvTable s = readCsv(stabCsv);
-        md << "## Stability: dt = factor x stableDt()\n\n"
-           << "Energy rise: the largest ratio of the energy to its running minimum (the "
-              "run is diverged when it exceeds 1 + --stability-energy-growth).\n\n"
-           << "| method | factor | dt | status | reason | largest energy rise |\n"
-           << "|---|---|---|---|---|---|\n";
-        std::map<std::string, std::pair<double, double>> limits;  // largest ok, smallest not
-        std::vector<std::string> methods;
-        for (std::size_t i = 0; i < s.rows.size(); ++i) {
-            const std::string m = s.text(i, "method");
-            const double f = s.number(i, "factor");
-            if (!limits.count(m)) {
-                methods.push_back(m);
-                limits[m] = {0.0, std::numeric_limits<double>::infinity()};
-            }
-            if (s.number(i, "bounded") > 0.5) {
-                limits[m].first = std::max(limits[m].first, f);
-            } else {
-                limits[m].second = std::min(limits[m].second, f);
-            }
-            md << "| " << m << " | " << num(f) << " | " << num(s.number(i, "dt")) << " | "
-               << s.text(i, "status") << " | " << s.text(i, "reason") << " | "
-               << num(s.number(i, "energy_rise")) << " |\n";
-        }
-        md << "\n";
-        for (const std::string& m : methods) {
-            const auto [ok, bad] = limits[m];
-            md << "- " << m << ": bounded up to " << num(ok) << " x its bound, "
-               << (std::isinf(bad) ? std::string("no failure in the range")
-                                   : "fails from " + num(bad) + " x")
-               << (bad < ok ? " (not monotone: some smaller factor failed)" : "") << "\n";
-            results["stability"][m] = {{"largest_bounded_factor", ok},
-                                       {"smallest_failing_factor",
-                                        std::isinf(bad) ? json(nullptr) : json(bad)}};
-        }
-        md << "\nITK is not part of this build, so its fourth-order filters' own time-step "
-              "limits are not shown beside ours.\n\n";
-        if (runPlot("stability", stabCsv, dir)) {
-            addCharts(dir, {"stability", "stability_speed"}, manifest);
-        } else {
-            md << "(no stability chart: python3 with matplotlib not found or the script "
-                  "failed)\n\n";
-        }
-        any = true;
-    }
+    any = reportStability(dir, dir / (std::string(kStabilityTable) + ".csv"), md, results,
+                          manifest) || any;
     if (!any) return;
     md << "Parameters:";
     for (auto it = parameters.begin(); it != parameters.end(); ++it) {

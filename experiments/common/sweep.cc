@@ -207,16 +207,22 @@ void TaskContext::addRow(const std::string& table, const CsvRow& row) {
 // ---- ShardOptions ----
 
 void ShardOptions::addTo(CLI::App& app) {
+    const char* group = "Sweep";
     app.add_option("--task-index", taskIndex, "run the shard of tasks t with t mod COUNT == INDEX")
         ->check(CLI::NonNegativeNumber)
-        ->capture_default_str();
+        ->capture_default_str()
+        ->group(group);
     app.add_option("--task-count", taskCount, "number of shards the sweep is split into")
         ->check(CLI::PositiveNumber)
-        ->capture_default_str();
-    app.add_option("--tasks", tasks, "run exactly these tasks (e.g. 3,7: a rerun of failed ones)");
-    app.add_flag("--plan", plan, "print the task list (index, label, parameters, folder) and exit");
+        ->capture_default_str()
+        ->group(group);
+    app.add_option("--tasks", tasks, "run exactly these tasks (e.g. 3,7: a rerun of failed ones)")
+        ->group(group);
+    app.add_flag("--plan", plan, "print the task list (index, label, parameters, folder) and exit")
+        ->group(group);
     app.add_option("--fail-task", failTask,
-                   "make these tasks fail on purpose (testing collect and reruns)");
+                   "make these tasks fail on purpose (testing collect and reruns)")
+        ->group(group);
 }
 
 std::vector<int> ShardOptions::select(int n) const {
@@ -341,13 +347,16 @@ void registerSweepFinish(const std::string& experiment, SweepFinish finish) {
 
 // ---- collect ----
 
-int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
-                 const GlobalOptions& global) {
-    CF_CHECK(ConfigError, !shardDirs.empty(), "experiment collect: no shard folders given");
-    struct Shard {
-        fs::path dir;
-        json record;
-    };
+namespace {
+
+/// One shard folder and its sweep record.
+struct Shard {
+    fs::path dir;
+    json record;
+};
+
+/// The sweep records of the shard folders, checked to be shards of one sweep.
+std::vector<Shard> readShards(const std::vector<fs::path>& shardDirs) {
     std::vector<Shard> shards;
     for (const fs::path& d : shardDirs) {
         const fs::path f = d / kSweepFile;
@@ -367,7 +376,6 @@ int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
     }
     const json& first = shards.front().record;
     const std::string experiment = first["experiment"].get<std::string>();
-    const int n = first["task_count"].get<int>();
     for (const Shard& s : shards) {
         CF_CHECK(ConfigError, s.record["experiment"] == first["experiment"],
                  s.dir.string(), ": a shard of experiment ", s.record["experiment"].dump(),
@@ -378,10 +386,15 @@ int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
                  s.dir.string(), ": a shard of a different sweep (its parameters or task count "
                                  "differ from ", shards.front().dir.string(), ")");
     }
-    const std::vector<SweepTable> tables = tablesFromJson(first["tables"]);
-    const std::vector<std::string> labels = first["task_labels"].get<std::vector<std::string>>();
+    return shards;
+}
 
-    // Which shard supplies each task: the last one given that has it done.
+/// Which shard supplies each task: the last one given that has it done. @throw Error (exit
+/// 2: the run is incomplete, not misconfigured) listing the tasks no shard has done
+std::map<int, std::size_t> taskSources(const std::vector<Shard>& shards) {
+    const json& first = shards.front().record;
+    const std::string experiment = first["experiment"].get<std::string>();
+    const int n = first["task_count"].get<int>();
     std::map<int, std::size_t> source;
     std::map<int, std::string> failedReason;
     for (std::size_t s = 0; s < shards.size(); ++s) {
@@ -405,10 +418,15 @@ int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
         std::string list;
         for (int t : missing) list += (list.empty() ? "" : ",") + std::to_string(t);
         msg << "; rerun them with --tasks " << list << " into a new folder and collect again";
-        throw Error(msg.str());  // exit 2: the run is incomplete, not misconfigured
+        throw Error(msg.str());
     }
+    return source;
+}
 
-    // Rows of every table from each task's source shard.
+/// The rows of every table, each task's from its source shard.
+std::map<std::string, TableRows> mergeRows(const std::vector<Shard>& shards,
+                                           const std::vector<SweepTable>& tables,
+                                           std::map<int, std::size_t>& source) {
     std::map<std::string, TableRows> rows;
     for (const SweepTable& t : tables) {
         std::vector<CsvTable> read(shards.size());
@@ -434,14 +452,12 @@ int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
             }
         }
     }
+    return rows;
+}
 
-    Manifest manifest("experiment collect", global);
-    manifest.setParameter("experiment", experiment);
-    json dirs = json::array();
-    for (const auto& s : shards) dirs.push_back(s.dir.string());
-    manifest.setParameter("shards", dirs);
-    makeOutputDir(out);
-    // Task folders: copied from each task's source shard.
+/// Each task's folder, copied from its source shard into `out`.
+void copyTaskFolders(const std::vector<Shard>& shards, const std::map<int, std::size_t>& source,
+                     const fs::path& out) {
     for (const auto& [task, s] : source) {
         const fs::path from = shards[s].dir / "tasks" / taskFolderName(task);
         if (!fs::is_directory(from)) continue;
@@ -455,6 +471,29 @@ int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
         CF_CHECK(IoError, !ec, to.string(), ": cannot copy task files from ", from.string(), " (",
                  ec.message(), ")");
     }
+}
+
+}  // namespace
+
+int collectSweep(const std::vector<fs::path>& shardDirs, const fs::path& out,
+                 const GlobalOptions& global) {
+    CF_CHECK(ConfigError, !shardDirs.empty(), "experiment collect: no shard folders given");
+    const std::vector<Shard> shards = readShards(shardDirs);
+    const json& first = shards.front().record;
+    const std::string experiment = first["experiment"].get<std::string>();
+    const int n = first["task_count"].get<int>();
+    const std::vector<SweepTable> tables = tablesFromJson(first["tables"]);
+    const std::vector<std::string> labels = first["task_labels"].get<std::vector<std::string>>();
+    std::map<int, std::size_t> source = taskSources(shards);
+    const std::map<std::string, TableRows> rows = mergeRows(shards, tables, source);
+
+    Manifest manifest("experiment collect", global);
+    manifest.setParameter("experiment", experiment);
+    json dirs = json::array();
+    for (const auto& s : shards) dirs.push_back(s.dir.string());
+    manifest.setParameter("shards", dirs);
+    makeOutputDir(out);
+    copyTaskFolders(shards, source, out);
     std::vector<SweepTask> tasks;
     for (const auto& l : labels) tasks.push_back({l, json::object()});
     writeTables(out, tables, rows, manifest);

@@ -127,7 +127,7 @@ struct SweepDefinition {
 using SweepFinish = std::function<void(const std::filesystem::path& dir,
                                        const nlohmann::json& parameters, Manifest& manifest)>;
 
-/// @brief The shard options every sweep accepts.
+/// @brief The shard options every sweep accepts (under the --help heading "Sweep").
 struct ShardOptions {
     int taskIndex = 0;
     int taskCount = 1;

@@ -114,9 +114,13 @@ TEST(FiltersStudy, ShardedAndCollectedEqualsOneRun) {
     const CsvTable t1 = readCsv(one / "filters.csv"), t2 = readCsv(c / "filters.csv");
     ASSERT_EQ(t1.columns, t2.columns);
     ASSERT_EQ(t1.rows.size(), t2.rows.size());
-    for (std::size_t i = 0; i < t1.rows.size(); ++i)
-        for (const std::string& col : t1.columns)
-            if (col != "ns_per_probe") EXPECT_EQ(t1.text(i, col), t2.text(i, col)) << i << " " << col;
+    for (std::size_t i = 0; i < t1.rows.size(); ++i) {
+        for (const std::string& col : t1.columns) {
+            if (col != "ns_per_probe") {
+                EXPECT_EQ(t1.text(i, col), t2.text(i, col)) << i << " " << col;
+            }
+        }
+    }
     EXPECT_TRUE(fs::exists(c / "report.md"));
     EXPECT_TRUE(fs::exists(c / "montage.png"));
 }

@@ -151,9 +151,10 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
     const double order = std::log(err[0] / err[1]) / std::log(dx[0] / dx[1]);
     const double orderVolume = std::log(errVolume[0] / errVolume[1]) / std::log(dx[0] / dx[1]);
     std::printf("[mcf] observed order %.2f (zero crossing), %.2f (volume)\n", order, orderVolume);
-    // Measured 4.5 and 1.6. The scheme promises O(dx^2) in space and O(dt) = O(dx^2) in time,
-    // but per-step effects (renormalisation) put a floor near 1e-4 world under it at finer
-    // grids (README, level sets and stability study), so the bound asserts the "at least linear".
+    // The scheme promises O(dx^2) in space and O(dt) = O(dx^2) in time, but per-step effects
+    // (renormalisation) put a floor near 1e-4 world under the error at finer grids
+    // (docs/experiments.md, the level-set and stability study), so the bound asserts at least
+    // linear convergence.
     EXPECT_GE(order, 0.8);
     EXPECT_GE(orderVolume, 0.8);
     fs::remove_all(dir);
