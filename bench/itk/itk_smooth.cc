@@ -221,15 +221,15 @@ void writeAtomically(const Image* image, const std::string& path) {
     }
 }
 
-template <class Filter>
-int run(const Options& o) {
+/// The input level set, checked: every value finite and both signs present.
+Image::Pointer readLevelSet(const std::string& path) {
     auto reader = itk::ImageFileReader<Image>::New();
     reader->SetImageIO(itk::NrrdImageIO::New());
-    reader->SetFileName(o.input);
+    reader->SetFileName(path);
     try {
         reader->Update();
     } catch (const itk::ExceptionObject& e) {
-        throw std::runtime_error("cannot read '" + o.input + "': " + e.GetDescription());
+        throw std::runtime_error("cannot read '" + path + "': " + e.GetDescription());
     }
     Image::Pointer phi = reader->GetOutput();
     phi->DisconnectPipeline();
@@ -238,13 +238,60 @@ int run(const Options& o) {
     for (itk::ImageRegionConstIterator<Image> it(phi, phi->GetBufferedRegion()); !it.IsAtEnd();
          ++it) {
         const float v = it.Get();
-        if (!std::isfinite(v)) throw std::runtime_error("'" + o.input + "' holds NaN/Inf");
+        if (!std::isfinite(v)) throw std::runtime_error("'" + path + "' holds NaN/Inf");
         neg |= v < 0.0f;
         pos |= v > 0.0f;
     }
     if (!(neg && pos)) {
-        throw std::runtime_error("'" + o.input + "' has no zero crossing (one sign only)");
+        throw std::runtime_error("'" + path + "' has no zero crossing (one sign only)");
     }
+    return phi;
+}
+
+/// The one JSON line on stdout: the filter, its parameters, the times and counts, and per
+/// iteration the cumulative ms, dt and active-layer size.
+template <class FilterPointer>
+void printJson(const Options& o, const FilterPointer& filter, double updateSeconds,
+               const std::vector<double>& cumulativeMs, const std::string& snapList) {
+    const int n = int(filter->GetElapsedIterations());
+    std::ostringstream j;
+    j << std::setprecision(9) << "{\"tool\":\"curvflow-itk-smooth\",\"itk_version\":\""
+      << ITK_VERSION_STRING << "\",\"filter\":\""
+      << (o.filter == "iso" ? "IsotropicFourthOrderLevelSetImageFilter"
+                            : "AnisotropicFourthOrderLevelSetImageFilter")
+      << "\",\"input\":\"" << o.input << "\",\"output\":\"" << o.output
+      << "\",\"iterations\":" << n << ",\"threads\":"
+      << itk::MultiThreaderBase::GetGlobalDefaultNumberOfThreads()
+      << ",\"normal_process_type\":" << filter->GetNormalProcessType()
+      << ",\"normal_process_conductance\":" << filter->GetNormalProcessConductance()
+      << ",\"max_refit_iteration\":" << filter->GetMaxRefitIteration()
+      << ",\"max_normal_iteration\":" << filter->GetMaxNormalIteration()
+      << ",\"curvature_band_width\":" << filter->GetCurvatureBandWidth()
+      << ",\"number_of_layers\":" << filter->GetNumberOfLayers()
+      << ",\"update_ms\":" << 1e3 * updateSeconds
+      << ",\"ms_per_iteration\":" << (n ? 1e3 * updateSeconds / n : 0.0)
+      << ",\"init_ms\":" << 1e3 * filter->initSeconds
+      << ",\"normals_ms\":" << 1e3 * filter->normalsSeconds
+      << ",\"normal_process_calls\":" << filter->normalCalls
+      << ",\"simulated_time_voxels2\":" << filter->simulatedTime
+      << ",\"active_layer_voxels\":" << filter->activeLayerSize()
+      << ",\"layer_voxels\":" << filter->allLayersSize()
+      << ",\"snapshots\":[" << snapList << "]";
+    auto array = [&](const char* key, const auto& v) {
+        j << ",\"" << key << "\":[";
+        for (std::size_t i = 0; i < v.size(); ++i) j << (i ? "," : "") << v[i];
+        j << "]";
+    };
+    array("cumulative_ms", cumulativeMs);
+    array("dt", filter->dts);
+    array("active", filter->active);
+    j << "}";
+    std::cout << j.str() << std::endl;
+}
+
+template <class Filter>
+int run(const Options& o) {
+    Image::Pointer phi = readLevelSet(o.input);
     // Run on unit voxels; give the geometry back afterwards.
     const Image::SpacingType spacing = phi->GetSpacing();
     const Image::PointType origin = phi->GetOrigin();
@@ -322,40 +369,7 @@ int run(const Options& o) {
         snapList << (snapList.tellp() > 0 ? "," : "") << '"' << name.str() << '"';
     }
 
-    const int n = int(filter->GetElapsedIterations());
-    std::ostringstream j;
-    j << std::setprecision(9) << "{\"tool\":\"curvflow-itk-smooth\",\"itk_version\":\""
-      << ITK_VERSION_STRING << "\",\"filter\":\""
-      << (o.filter == "iso" ? "IsotropicFourthOrderLevelSetImageFilter"
-                            : "AnisotropicFourthOrderLevelSetImageFilter")
-      << "\",\"input\":\"" << o.input << "\",\"output\":\"" << o.output
-      << "\",\"iterations\":" << n << ",\"threads\":"
-      << itk::MultiThreaderBase::GetGlobalDefaultNumberOfThreads()
-      << ",\"normal_process_type\":" << filter->GetNormalProcessType()
-      << ",\"normal_process_conductance\":" << filter->GetNormalProcessConductance()
-      << ",\"max_refit_iteration\":" << filter->GetMaxRefitIteration()
-      << ",\"max_normal_iteration\":" << filter->GetMaxNormalIteration()
-      << ",\"curvature_band_width\":" << filter->GetCurvatureBandWidth()
-      << ",\"number_of_layers\":" << filter->GetNumberOfLayers()
-      << ",\"update_ms\":" << 1e3 * updateSeconds
-      << ",\"ms_per_iteration\":" << (n ? 1e3 * updateSeconds / n : 0.0)
-      << ",\"init_ms\":" << 1e3 * filter->initSeconds
-      << ",\"normals_ms\":" << 1e3 * filter->normalsSeconds
-      << ",\"normal_process_calls\":" << filter->normalCalls
-      << ",\"simulated_time_voxels2\":" << filter->simulatedTime
-      << ",\"active_layer_voxels\":" << filter->activeLayerSize()
-      << ",\"layer_voxels\":" << filter->allLayersSize()
-      << ",\"snapshots\":[" << snapList.str() << "]";
-    auto array = [&](const char* key, const auto& v) {
-        j << ",\"" << key << "\":[";
-        for (std::size_t i = 0; i < v.size(); ++i) j << (i ? "," : "") << v[i];
-        j << "]";
-    };
-    array("cumulative_ms", cumulativeMs);
-    array("dt", filter->dts);
-    array("active", filter->active);
-    j << "}";
-    std::cout << j.str() << std::endl;
+    printJson(o, filter, updateSeconds, cumulativeMs, snapList.str());
     return 0;
 }
 
