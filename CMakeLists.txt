@@ -68,7 +68,7 @@ function(curvflow_exact_fp)
     COMPILE_DEFINITIONS "CURVFLOW_EXACT_FP=1")
 endfunction()
 curvflow_exact_fp(curvature/measure.cc levelset/surface_measures.cc levelset/narrow_band.cc
-  levelset/normal_diffusion_flow.cc)
+  levelset/normal_diffusion_flow.cc levelset/normal_diffusion_kernels.cc)
 
 # A module still without sources compiles one empty file, so the target graph stays whole.
 file(WRITE ${CMAKE_BINARY_DIR}/generated/empty_module.cc "")

@@ -20,7 +20,7 @@
 ///            normal field, so strong creases survive while noise goes. Within 1.5 voxels of
 ///            the interface its refit force also gets g (kappa_c - div N0), kappa_c the
 ///            compact (staggered) curvature of phi: it damps the odd-even ripple of phi that
-///            central differences cannot see (README, *Methods*).
+///            central differences cannot see (docs/levelset.md).
 /// - "fourth" direct explicit fourth-order flow dphi/dt = -|grad phi| Laplacian(kappa);
 ///            stable only for dt below ~dx^4 / 48: a baseline meant to fail past its bound.
 ///
@@ -87,9 +87,8 @@ struct EvolverParams {
     int renormEvery = 4;
     /// false: every loop runs serially (results are identical either way).
     bool threaded = true;
-    /// "iso", "aniso": diffuse the normals with the AVX2 kernel where the CPU has it (and
-    /// CURVFLOW_NO_AVX2 is unset); false: the scalar kernel. Results are identical either way.
-    bool vectorized = true;
+    // Which instruction set the vector kernels use is not a parameter: every kernel follows
+    // simd::active() (curvature/util/simd.h), and results are identical either way.
 };
 
 /// @brief What one iteration did and what the surface is now. Iteration 0 describes the
@@ -213,18 +212,16 @@ protected:
 const std::vector<std::string>& methodNames();
 
 /// @brief The renormalisation scheme `method` uses unless EvolverParams::renormScheme says
-/// otherwise: second-order ENO for "iso", HJWENO5 for the others. On the noisy sphere and csg
-/// (docs/benchmarks.md, rows `*/renorm-scheme=*`) "iso" with second-order ENO has the lower
-/// error after 20 and 40 iterations, also on the clean anchor sphere, at 2.5x less cost per
-/// renormalisation; "aniso" keeps the csg's creases better with HJWENO5 (error 0.085 against
-/// 0.100 after 40 iterations), so it keeps HJWENO5.
+/// otherwise: second-order ENO for "iso", HJWENO5 for the others. For "iso" the cheaper,
+/// more dissipative scheme also gives the lower error on noisy and clean inputs; "aniso"
+/// keeps creases better with HJWENO5, so it keeps HJWENO5 (the comparison: docs/benchmarks.md,
+/// rows `*/renorm-scheme=*`).
 RenormScheme defaultRenormScheme(const std::string& method);
 
 /// @brief How often `method` processes its normals unless EvolverParams::normalEvery says
-/// otherwise: every 4th iteration for "iso", every iteration for the others. On the noisy
-/// sphere (64 voxels) "iso" at K = 4 is ~1.8x faster per iteration for an error 1-2 % higher
-/// after 20 and 40 iterations (on the csg 1-2 % lower); "aniso" pays 2-5 % of its error and
-/// of its crease accuracy, so it processes every iteration (docs/benchmarks.md, rows
+/// otherwise: every 4th iteration for "iso", every iteration for the others. "iso" then runs
+/// much faster per iteration for about the same error; "aniso" loses some of its error and
+/// crease accuracy, so it processes every iteration (docs/benchmarks.md, rows
 /// `*/normal-every=*`). ITK's fourth-order filters process theirs at most once per 100.
 int defaultNormalEvery(const std::string& method);
 

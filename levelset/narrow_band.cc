@@ -17,12 +17,8 @@
 #include <cstring>
 #include <limits>
 
-#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
-
-#if CURVFLOW_X86
-#include <immintrin.h>
-#endif
+#include "curvature/util/lanes.h"
 
 namespace curvflow::levelset {
 
@@ -108,17 +104,6 @@ constexpr int kPad = kTrackerStencilRadius;
 constexpr int kPadDim = kDim + 2 * kPad;  // 14
 constexpr int kPadStride[3] = {kPadDim * kPadDim, kPadDim, 1};
 
-/// OpenVDB's stencil interface (getValue<i, j, k>()) over a padded leaf block, so that
-/// math::ISGradientNormSqrd, OpenVDB's own upwind gradients, run unchanged on it.
-struct PaddedStencil {
-    using ValueType = float;
-    const float* center;
-    template <int i, int j, int k>
-    float getValue() const {
-        return center[i * kPadStride[0] + j * kPadStride[1] + k * kPadStride[2]];
-    }
-};
-
 /// Copy leaf `n` and the first kPad layers of its six face neighbours into `pad`. A missing
 /// neighbour leaf is a tile: every voxel there has the tile's value, which is what a tree
 /// accessor returns for it.
@@ -171,71 +156,60 @@ void fillPadded(const Leaf& leaf, openvdb::tree::ValueAccessor<const openvdb::Fl
     }
 }
 
-#if CURVFLOW_X86
-// The vectors never cross a non-inlined call (GCC warns at the end of the file, so the
-// pragma cannot be popped).
-#pragma GCC diagnostic ignored "-Wpsabi"
-/// Eight floats, or eight doubles (GCC/Clang vector extensions): the eight voxels of one
-/// z-row of a leaf, lane z.
-typedef float F8 __attribute__((vector_size(32)));
-typedef double D8 __attribute__((vector_size(64)));
-/// Inlined into the AVX2 caller (its vectors never cross a call).
-#define AI __attribute__((always_inline, target("avx2"))) inline
+using simd::D8;
+using simd::F8;
 
 /// The tracker's upwind |grad phi|^2 (math::ISGradientNormSqrd<Scheme> on a padded leaf) for
 /// the eight voxels of a row whose values start at `c`, lane by lane: the same expressions
 /// in the same types and order as OpenVDB's scalar templates (D1<FD_/BD_1ST, _2ND, _HJWENO5>,
 /// math::WENO5 with its float/double promotions, GodunovsNormSqrd with std::max/min), so the
-/// same bits (tested against LevelSetTracker). Compiled without FMA contraction.
+/// same bits (tested against LevelSetTracker) in either instantiation: this source is listed
+/// in curvflow_exact_fp() (CMakeLists.txt), compiled with -ffp-contract=off.
 struct RowEikonal {
-    AI static F8 load(const float* p) {
-        F8 v;
-        std::memcpy(&v, p, sizeof v);
-        return v;
-    }
-    AI static D8 wide(F8 v) { return __builtin_convertvector(v, D8); }
     template <class V>
-    AI static V max(V a, V b) { return a < b ? b : a; }  // std::max(a, b)
+    CURVFLOW_INLINE static V max(V a, V b) { return a < b ? b : a; }  // std::max(a, b)
     template <class V>
-    AI static V min(V a, V b) { return b < a ? b : a; }  // std::min(a, b)
+    CURVFLOW_INLINE static V min(V a, V b) { return b < a ? b : a; }  // std::min(a, b)
 
     /// math::WENO5(v1 .. v5) with its default scale2 = 0.01f.
-    AI static F8 weno5(F8 v1, F8 v2, F8 v3, F8 v4, F8 v5) {
+    CURVFLOW_INLINE static F8 weno5(F8 v1, F8 v2, F8 v3, F8 v4, F8 v5) {
+        using simd::toDouble;
         const double C = 13.0 / 12.0;
         const double eps = 1.0e-6 * static_cast<double>(0.01f);
         const F8 a1 = v1 - 2.0f * v2 + v3, a2 = v2 - 2.0f * v3 + v4, a3 = v3 - 2.0f * v4 + v5;
-        const D8 b1 = wide(v1 - 4.0f * v2) + 3.0 * wide(v3);
+        const D8 b1 = toDouble(v1 - 4.0f * v2) + 3.0 * toDouble(v3);
         const F8 b2f = v2 - v4;
-        const D8 b3 = 3.0 * wide(v3) - wide(4.0f * v4) + wide(v5);
-        const D8 s1 = C * wide(a1 * a1) + 0.25 * (b1 * b1) + eps;
-        const D8 s2 = C * wide(a2 * a2) + 0.25 * wide(b2f * b2f) + eps;
-        const D8 s3 = C * wide(a3 * a3) + 0.25 * (b3 * b3) + eps;
+        const D8 b3 = 3.0 * toDouble(v3) - toDouble(4.0f * v4) + toDouble(v5);
+        const D8 s1 = C * toDouble(a1 * a1) + 0.25 * (b1 * b1) + eps;
+        const D8 s2 = C * toDouble(a2 * a2) + 0.25 * toDouble(b2f * b2f) + eps;
+        const D8 s3 = C * toDouble(a3 * a3) + 0.25 * (b3 * b3) + eps;
         const D8 A1 = 0.1 / (s1 * s1), A2 = 0.6 / (s2 * s2), A3 = 0.3 / (s3 * s3);
-        const D8 w1 = wide(v1), w2 = wide(v2), w3 = wide(v3), w4 = wide(v4), w5 = wide(v5);
+        const D8 w1 = toDouble(v1), w2 = toDouble(v2), w3 = toDouble(v3), w4 = toDouble(v4),
+                 w5 = toDouble(v5);
         const D8 num = A1 * (2.0 * w1 - 7.0 * w2 + 11.0 * w3) + A2 * (5.0 * w3 - w2 + 2.0 * w4) +
                        A3 * (2.0 * w3 + 5.0 * w4 - w5);
-        const F8 numF = __builtin_convertvector(num, F8);
-        return __builtin_convertvector(wide(numF) / (6.0 * (A1 + A2 + A3)), F8);
+        const F8 numF = simd::toFloat(num);
+        return simd::toFloat(toDouble(numF) / (6.0 * (A1 + A2 + A3)));
     }
 
     /// Forward (up) and backward (down) one-sided derivatives along the axis of stride `st`.
     template <openvdb::math::BiasedGradientScheme Scheme>
-    AI static void oneSided(const float* c, int st, F8& up, F8& down) {
-        using openvdb::math::BiasedGradientScheme;
+    CURVFLOW_INLINE static void oneSided(const float* c, int st, F8& up, F8& down) {
+        using simd::loadF8;
         if constexpr (Scheme == openvdb::math::FIRST_BIAS) {
-            const F8 p0 = load(c);
-            up = load(c + st) - p0;       // D1<FD_1ST>: xp1 - xp0
-            down = -(load(c - st) - p0);  // D1<BD_1ST>: -(xm1 - xm0)
+            const F8 p0 = loadF8(c);
+            up = loadF8(c + st) - p0;       // D1<FD_1ST>: xp1 - xp0
+            down = -(loadF8(c - st) - p0);  // D1<BD_1ST>: -(xm1 - xm0)
         } else if constexpr (Scheme == openvdb::math::SECOND_BIAS) {
-            const F8 p0 = load(c);
+            const F8 p0 = loadF8(c);
             // D1<FD_2ND>::difference(xp2, xp1, xp0) = 2 xp1 - (0.5 xp2 + 1.5 xp0); BD: minus
             // the same of (xm2, xm1, xm0)
-            up = 2.0f * load(c + st) - (0.5f * load(c + 2 * st) + 1.5f * p0);
-            down = -(2.0f * load(c - st) - (0.5f * load(c - 2 * st) + 1.5f * p0));
+            up = 2.0f * loadF8(c + st) - (0.5f * loadF8(c + 2 * st) + 1.5f * p0);
+            down = -(2.0f * loadF8(c - st) - (0.5f * loadF8(c - 2 * st) + 1.5f * p0));
         } else {
             static_assert(Scheme == openvdb::math::HJWENO5_BIAS, "no row kernel for this scheme");
             F8 v[7];  // v[k] = phi at c + (k - 3) st
-            for (int k = 0; k < 7; ++k) v[k] = load(c + (k - 3) * st);
+            for (int k = 0; k < 7; ++k) v[k] = loadF8(c + (k - 3) * st);
             // D1<FD_HJWENO5>(xp3, xp2, xp1, xp0, xm1, xm2) = WENO5(xp3-xp2, xp2-xp1, xp1-xp0,
             // xp0-xm1, xm1-xm2); D1<BD_HJWENO5>(xm3, xm2, xm1, xm0, xp1, xp2) = -the same.
             up = weno5(v[6] - v[5], v[5] - v[4], v[4] - v[3], v[3] - v[2], v[2] - v[1]);
@@ -244,9 +218,9 @@ struct RowEikonal {
     }
 
     template <openvdb::math::BiasedGradientScheme Scheme>
-    AI static F8 normSqGrad(const float* c, const int (&stride)[3]) {
+    CURVFLOW_INLINE static F8 normSqGrad(const float* c, const int (&stride)[3]) {
         const F8 zero = {0, 0, 0, 0, 0, 0, 0, 0};
-        const F8 outside = load(c) > zero ? F8{1, 1, 1, 1, 1, 1, 1, 1} : zero;
+        const F8 outside = simd::loadF8(c) > zero ? F8{1, 1, 1, 1, 1, 1, 1, 1} : zero;
         F8 lenOut = zero, lenIn = zero;
         for (int a = 0; a < 3; ++a) {
             F8 up, down;
@@ -261,14 +235,16 @@ struct RowEikonal {
     }
 };
 
-/// eikonalStep's update for one leaf, a z-row of eight voxels at a time (the active ones
-/// are written, in voxel order).
-template <openvdb::math::BiasedGradientScheme Scheme>
-__attribute__((target("avx2"))) void eikonalLeafAvx2(const Leaf& leaf, const float* pad,
-                                                     float dt, float invDx, float* o) {
+/// One explicit Euler step of the tracker's Eikonal equation (LevelSetTracker::Normalizer::
+/// eval with TVD_RK1, the same expressions in the same types) for one leaf, a z-row of eight
+/// voxels at a time: v = phi0 - dt (phi0 / (sqrt(phi0^2 + |grad phi|^2) + tol))
+/// (sqrt(|grad phi|^2) / dx - 1); the active voxels' values are written to `o` in voxel order.
+template <openvdb::math::BiasedGradientScheme Scheme, class Isa>
+CURVFLOW_INLINE void eikonalLeafKernel(const Leaf& leaf, const float* pad, float dt, float invDx,
+                                       float* o) {
     const int stride[3] = {kPadStride[0], kPadStride[1], kPadStride[2]};
-    const F8 tol = F8{} + openvdb::math::Tolerance<float>::value();
-    const F8 one = F8{} + 1.0f, vdt = F8{} + dt, vinv = F8{} + invDx;
+    const F8 tol = simd::splatF8(openvdb::math::Tolerance<float>::value());
+    const F8 one = simd::splatF8(1.0f), vdt = simd::splatF8(dt), vinv = simd::splatF8(invDx);
     const auto& mask = leaf.getValueMask();
     for (int row = 0; row < 64; ++row) {
         const unsigned active =
@@ -277,30 +253,37 @@ __attribute__((target("avx2"))) void eikonalLeafAvx2(const Leaf& leaf, const flo
         const int x = row >> 3, y = row & 7;
         const float* c = pad + (x + kPad) * kPadStride[0] + (y + kPad) * kPadStride[1] + kPad;
         const F8 normSq = RowEikonal::normSqGrad<Scheme>(c, stride);
-        const F8 phi0 = RowEikonal::load(c);
-        const F8 rootA = (F8)_mm256_sqrt_ps((__m256)(phi0 * phi0 + normSq));
-        const F8 rootB = (F8)_mm256_sqrt_ps((__m256)normSq);
-        F8 v = phi0 / (rootA + tol);
-        v = phi0 - vdt * v * (rootB * vinv - one);
-        alignas(32) float out[8];
-        std::memcpy(out, &v, sizeof out);
-        for (unsigned bits = active; bits; bits &= bits - 1) *o++ = out[__builtin_ctz(bits)];
+        const F8 phi0 = simd::loadF8(c);
+        F8 v = phi0 / (simd::sqrt(phi0 * phi0 + normSq) + tol);
+        v = phi0 - vdt * v * (simd::sqrt(normSq) * vinv - one);
+        for (unsigned bits = active; bits; bits &= bits - 1) *o++ = v[__builtin_ctz(bits)];
     }
 }
-#undef AI
+
+template <openvdb::math::BiasedGradientScheme Scheme>
+void eikonalLeafPlain(const Leaf& leaf, const float* pad, float dt, float invDx, float* o) {
+    eikonalLeafKernel<Scheme, simd::Plain>(leaf, pad, dt, invDx, o);
+}
+#if CURVFLOW_X86
+template <openvdb::math::BiasedGradientScheme Scheme>
+CURVFLOW_TARGET_AVX2 void eikonalLeafAvx2(const Leaf& leaf, const float* pad, float dt,
+                                          float invDx, float* o) {
+    eikonalLeafKernel<Scheme, simd::Avx2>(leaf, pad, dt, invDx, o);
+}
 #endif
 
-/// One explicit Euler step of the tracker's Eikonal equation at every active voxel
-/// (LevelSetTracker::Normalizer::eval with TVD_RK1, the same expressions in the same types),
-/// values written to `out` in leaf order, voxel order within a leaf.
+/// One explicit Euler step of the tracker's Eikonal equation at every active voxel, values
+/// written to `out` in leaf order, voxel order within a leaf; the instruction set read once.
 template <openvdb::math::BiasedGradientScheme Scheme>
 void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
                  const openvdb::FloatTree& tree, const BigVector<std::size_t>& first,
                  float dx, bool threaded, float* out) {
-    using Gradient = openvdb::math::ISGradientNormSqrd<Scheme>;
     const float dt = dx * 0.3f;  // the tracker's dt for TVD_RK1
     const float invDx = 1.0f / dx;
-    [[maybe_unused]] const bool vectorized = cpuHasAvx2Fma();  // read on x86 only
+    void (*leafStep)(const Leaf&, const float*, float, float, float*) = eikonalLeafPlain<Scheme>;
+#if CURVFLOW_X86
+    if (simd::avx2()) leafStep = eikonalLeafAvx2<Scheme>;
+#endif
     auto run = [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
         alignas(64) float pad[kPadDim * kPadDim * kPadDim];
@@ -308,25 +291,7 @@ void eikonalStep(openvdb::tree::LeafManager<openvdb::FloatTree>& leafs,
             if (first[n + 1] == first[n]) continue;
             const Leaf& leaf = leafs.leaf(n);
             fillPadded(leaf, acc, pad);
-            float* o = out + first[n];
-#if CURVFLOW_X86
-            if (vectorized) {
-                eikonalLeafAvx2<Scheme>(leaf, pad, dt, invDx, o);
-                continue;
-            }
-#endif
-            for (auto it = leaf.getValueMask().beginOn(); it; ++it) {
-                const openvdb::Index pos = it.pos();
-                const int x = int(pos >> 6), y = int((pos >> 3) & 7), z = int(pos & 7);
-                const PaddedStencil s{pad + (x + kPad) * kPadStride[0] +
-                                      (y + kPad) * kPadStride[1] + (z + kPad)};
-                const float normSqGradPhi = Gradient::result(s);
-                const float phi0 = s.getValue<0, 0, 0>();
-                float v = phi0 / (openvdb::math::Sqrt(openvdb::math::Pow2(phi0) + normSqGradPhi) +
-                                  openvdb::math::Tolerance<float>::value());
-                v = phi0 - dt * v * (openvdb::math::Sqrt(normSqGradPhi) * invDx - 1.0f);
-                *o++ = v;
-            }
+            leafStep(leaf, pad, dt, invDx, out + first[n]);
         }
     };
     const tbb::blocked_range<std::size_t> range(0, leafs.leafCount(), 4);

@@ -25,8 +25,7 @@ struct SurfaceMeasures {
 /// gradient g and Hessian H (the 19-point stencil): kappa = (|g|^2 tr H - g.H.g) / |g|^3,
 /// K = g.adj(H).g / |g|^4, kT^2 = kappa^2 - 2 K (the same stencil and formulas as OpenVDB's
 /// CurvatureStencil, read from the leaf buffers instead of through tree accessors).
-/// `vectorized` false: the portable kernel instead of the AVX2 one (the same bits; tests).
-SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded = true,
-                               bool vectorized = true);
+/// The kernel runs in the instruction set simd::active() names (the same bits either way).
+SurfaceMeasures measureSurface(const openvdb::FloatGrid& phi, bool threaded = true);
 
 }  // namespace curvflow::levelset

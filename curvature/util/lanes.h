@@ -152,3 +152,69 @@ CURVFLOW_INLINE D4 fma(D4 a, D4 b, D4 c) {
 }
 
 }  // namespace curvflow::simd
+
+// ---- levelset ----
+namespace curvflow::simd {
+
+/// Eight doubles (two registers on AVX2): an F8 row in double precision.
+typedef double D8 __attribute__((vector_size(64)));
+/// Exact float -> double; double -> float rounds to nearest.
+CURVFLOW_INLINE D8 toDouble(F8 x) { return __builtin_convertvector(x, D8); }
+CURVFLOW_INLINE F8 toFloat(D8 x) { return __builtin_convertvector(x, F8); }
+
+/// Four consecutive floats as doubles (built lane by lane, which GCC compiles to one
+/// conversion from memory, where a conversion of the loaded F4 becomes two halves).
+CURVFLOW_INLINE D4 loadF4AsD4(const float* p) { return D4{p[0], p[1], p[2], p[3]}; }
+
+/// The lanes moved up by one, `x` into lane 0: {x, v0, .., v6}. (x is broadcast as it is:
+/// splatF8's 0 + x would turn -0 into +0.)
+CURVFLOW_INLINE F8 shiftInFirst(F8 v, float x) {
+    const F8 xs = {x, x, x, x, x, x, x, x};
+    return __builtin_shufflevector(v, xs, 8, 0, 1, 2, 3, 4, 5, 6);
+}
+/// The lanes moved down by one, `x` into lane 7: {v1, .., v7, x}.
+CURVFLOW_INLINE F8 shiftInLast(F8 v, float x) {
+    const F8 xs = {x, x, x, x, x, x, x, x};
+    return __builtin_shufflevector(v, xs, 1, 2, 3, 4, 5, 6, 7, 8);
+}
+
+/// maskOfBits8 / maskOfBits4 by a vector-scalar AND: one broadcast instruction (GCC 12
+/// builds splatI8's `I8{} + x`, and a returned initialiser, from eight inserts).
+CURVFLOW_INLINE I8 laneMask8(unsigned bits) {
+    const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+    return (bit & std::int32_t(bits)) == bit;
+}
+CURVFLOW_INLINE L4 laneMask4(unsigned bits) {
+    const L4 bit = {1, 2, 4, 8};
+    return (bit & std::int64_t(bits)) == bit;
+}
+
+/// toDouble(F4) and widen(I4) built lane by lane, which GCC 12 compiles to one conversion
+/// (the vector conversions become two halves and an insert).
+CURVFLOW_INLINE D4 asD4(F4 x) { return D4{x[0], x[1], x[2], x[3]}; }
+CURVFLOW_INLINE L4 asL4(I4 m) { return L4{m[0], m[1], m[2], m[3]}; }
+
+/// m ? a : b lane by lane (m from a comparison) in the instantiation Isa: AVX2's blend; in
+/// the plain one (a & m) | (b & ~m), since without AVX GCC splits a 32-byte `m ? a : b` into
+/// a branch per lane. The same bits either way.
+template <class Isa>
+CURVFLOW_INLINE F8 blend(I8 m, F8 a, F8 b) {
+    if constexpr (Isa::kAvx2) {
+        return m ? a : b;
+    } else {
+        return floatsOf((bitsOf(a) & m) | (bitsOf(b) & ~m));
+    }
+}
+template <class Isa>
+CURVFLOW_INLINE D4 blend(L4 m, D4 a, D4 b) {
+    if constexpr (Isa::kAvx2) {
+        return m ? a : b;
+    } else {
+        return doublesOf((bitsOf(a) & m) | (bitsOf(b) & ~m));
+    }
+}
+/// max(a, b) lane by lane, as std::max (a where neither is greater).
+template <class Isa>
+CURVFLOW_INLINE D4 max(D4 a, D4 b) { return blend<Isa>(a < b, b, a); }
+
+}  // namespace curvflow::simd
