@@ -126,9 +126,9 @@ protected:
     }
     /// Renormalising in place keeps the band while the interface is away from its edge.
     bool renormalizationKeepsBand() const override { return !mNearEdge; }
-    /// In place, the voxels keep their leaf-buffer addresses: the flat band stays valid.
+    /// In place, the voxels keep their leaf-buffer addresses: the band's rows stay valid.
     void bandRebuilt(bool topologyChanged) override {
-        if (topologyChanged) mBand.nb.clear();
+        if (topologyChanged) mBand.active.clear();
         mPhiLoaded = false;  // renormalised: the leaf buffers hold new values
     }
     bool renormalizesWhenEnergyRises() const override { return true; }
@@ -142,7 +142,7 @@ protected:
         const float limit = (float(mHalfWidth) - kProcessEdgeMargin) * float(mGrid->voxelSize()[0]);
         if (!mBand.matches(*mGrid)) {
             // the first step, or the band was rebuilt: processing is due; take the edge from
-            // the value masks, since the flat band may have to be built again
+            // the value masks, since the rows may have to be built again
             return nearestEdgeDistance(*mGrid, mParams.threaded) < limit;
         }
         if (!processingScheduled()) return false;
@@ -155,7 +155,8 @@ protected:
         const bool threaded = mParams.threaded;
         const double dx = mGrid->voxelSize()[0];
         const float invDx = float(1.0 / dx);
-        auto overRows = [&](const auto& body) { forEachBlock(mRows.rows(), threaded, body); };
+        // the inner band's rows, in blocks across threads
+        auto overRows = [&](const auto& body) { forEachBlock(mInner.rows.size(), threaded, body); };
 
         // 1. Normals from phi on the inner band. With normalEvery K > 1 the normals are
         //    processed at every K-th iteration (and after a band rebuild, or when this
@@ -165,9 +166,8 @@ protected:
         const bool process = rebuilt || processingScheduled();
         mLastIteration = mIteration;
         if (process) {
-            mRows.select(mBand, kInnerBand * float(dx), threaded);
+            mInner.select(mBand, mPhi.data(), kInnerBand * float(dx), threaded);
             mTargetIteration = mIteration;
-            resizeFields();
         }
         computeNormals(k, dx);
 
@@ -179,13 +179,13 @@ protected:
                 diffuse(k, nullptr, mParams.regularizationIterations, mN0, mN);  // regularised
                 const float inv2mu2 = float(1.0 / (2.0 * mParams.conductance * mParams.conductance));
                 overRows([&](std::size_t b, std::size_t e) {
-                    k.conductance(mRows, mN, inv2mu2, mG.data(), b, e);
+                    k.conductance(mBand, mInner, mN, inv2mu2, mG.data(), b, e);
                 });
                 g = mG.data();
             }
             diffuse(k, g, mParams.normalIterations, mN0, mN);
             overRows([&](std::size_t b, std::size_t e) {
-                k.divergence(mRows, mN, invDx, mDivTarget.data(), b, e);
+                k.divergence(mBand, mInner, mN, invDx, mDivTarget.data(), b, e);
             });
         }
 
@@ -197,23 +197,22 @@ protected:
         for (int r = 0; r < mParams.refitIterations && finite; ++r) {
             if (r > 0) computeNormals(k, dx);
             overRows([&](std::size_t b, std::size_t e) {
-                k.divergence(mRows, mN0, invDx, mDivNow.data(), b, e);
+                k.divergence(mBand, mInner, mN0, invDx, mDivNow.data(), b, e);
             });
             if (mAnisotropic) {
                 overRows([&](std::size_t b, std::size_t e) {
-                    k.compactCurvature(mBand, mRows, mPhi.data(), mGrad, rippleLimit, invDx,
+                    k.compactCurvature(mBand, mInner, mPhi.data(), mGrad, rippleLimit, invDx,
                                        mKappaC.data(), b, e);
                 });
             }
             // The change statistics per block of forEachBlock (fixed blocks of inner voxels),
             // added in block order: the same sums on any thread count.
-            mBlockSums.assign((mRows.count + kBlock - 1) / kBlock, ChangeSums{});
-            const RefitArgs refit{&mRows, mBand.phi.data(), mBand.value.data(), mPhi.data(),
-                                  mDivNow.data(), mDivTarget.data(), mNormGrad.data(),
-                                  mAnisotropic ? mG.data() : nullptr,
+            mBlockSums.assign((mInner.count + kBlock - 1) / kBlock, ChangeSums{});
+            const RefitArgs refit{&mBand, &mInner, mPhi.data(), mDivNow.data(), mDivTarget.data(),
+                                  mNormGrad.data(), mAnisotropic ? mG.data() : nullptr,
                                   mAnisotropic ? mKappaC.data() : nullptr, dt, dx,
                                   kRippleBand * dx};
-            forEachBlock(mRows.count, threaded, [&](std::size_t b, std::size_t e) {
+            forEachBlock(mInner.count, threaded, [&](std::size_t b, std::size_t e) {
                 k.refit(refit, b, e, mBlockSums[b / kBlock]);
             });
             ChangeSums c;
@@ -235,12 +234,15 @@ protected:
     }
 
 private:
-    /// Build the flat band if phi's topology changed (@return true then), and load phi into
-    /// it unless it is current (the refit writes both; a renormalisation only the grid).
+    /// Build the band's rows if phi's topology changed (@return true then), and load phi onto
+    /// them unless it is current (the refit writes both; a renormalisation only the grid).
     bool loadBand() {
         const bool rebuilt = !mBand.matches(*mGrid);
-        if (rebuilt) mBand.build(*mGrid, mParams.threaded);
-        if (rebuilt || !mPhiLoaded) mBand.load(mParams.threaded);
+        if (rebuilt) {
+            mBand.build(*mGrid, mParams.threaded);
+            resizeFields();
+        }
+        if (rebuilt || !mPhiLoaded) mBand.load(mPhi.data(), mParams.threaded);
         mPhiLoaded = true;
         return rebuilt;
     }
@@ -253,14 +255,17 @@ private:
     /// margin voxels.
     bool bandNearEdge(float margin) const {
         const float edgeLimit = (float(mHalfWidth) - margin) * float(mGrid->voxelSize()[0]);
-        for (const std::int32_t i : mBand.edge) {
-            if (std::abs(mBand.phi[std::size_t(i)]) < edgeLimit) return true;
+        for (std::size_t k = 0; k < mBand.edgeRows.size(); ++k) {
+            const float* row = mPhi.data() + 8 * std::size_t(mBand.edgeRows[k]);
+            for (unsigned bits = mBand.edge[k]; bits; bits &= bits - 1) {
+                if (std::abs(row[__builtin_ctz(bits)]) < edgeLimit) return true;
+            }
         }
         return false;
     }
-    /// The fields for the rows just selected (their values are written before they are read).
+    /// The fields for the rows just built (each is written before it is read).
     void resizeFields() {
-        const std::size_t n = 8 * mRows.rows();
+        const std::size_t n = 8 * mBand.rows();
         mN0.resize(n);
         mN.resize(n);
         mNext.resize(n);
@@ -275,11 +280,11 @@ private:
             mKappaC.resize(n);
         }
     }
-    /// Step 1 on the current rows: N0, |grad phi|, phi and ("aniso") grad phi.
+    /// Step 1 on every row of the band: N0, |grad phi| and ("aniso") grad phi.
     void computeNormals(const FlowKernels& k, double dx) {
-        const NormalsOut out{&mN0, mNormGrad.data(), mPhi.data(), mAnisotropic ? &mGrad : nullptr};
-        forEachBlock(mRows.rows(), mParams.threaded, [&](std::size_t b, std::size_t e) {
-            k.normals(mBand, mRows, 1.0 / dx, out, b, e);
+        const NormalsOut out{&mN0, mNormGrad.data(), mAnisotropic ? &mGrad : nullptr};
+        forEachBlock(mBand.rows(), mParams.threaded, [&](std::size_t b, std::size_t e) {
+            k.normals(mBand, mPhi.data(), 1.0 / dx, out, b, e);
         });
     }
     /// `iterations` explicit sub-steps of dN/dt = div(g grad N) (g null: 1) from `from`, the
@@ -291,14 +296,14 @@ private:
             return;
         }
         const bool threaded = mParams.threaded;
-        forEachBlock(mRows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-            k.weights(mRows, g, mWeights.data(), b, e);
+        forEachBlock(mBand.rows(), threaded, [&](std::size_t b, std::size_t e) {
+            k.weights(mBand, mInner, g, mWeights.data(), b, e);
         });
         for (int i = 0; i < iterations; ++i) {
             const NormalField& in = i == 0 ? from : to;
             NormalField& out = i == 0 ? to : mNext;
-            forEachBlock(mRows.rows(), threaded, [&](std::size_t b, std::size_t e) {
-                k.diffuse(mRows, mWeights.data(), in, out, b, e);
+            forEachBlock(mInner.rows.size(), threaded, [&](std::size_t b, std::size_t e) {
+                k.diffuse(mBand, mInner, mWeights.data(), in, out, b, e);
             });
             if (i > 0) std::swap(to, mNext);
         }
@@ -306,13 +311,13 @@ private:
 
     bool mAnisotropic;
     bool mNearEdge = false;
-    bool mPhiLoaded = false;    ///< mBand.phi equals the grid's values (see advance)
+    bool mPhiLoaded = false;    ///< mPhi equals the grid's values (see advance)
     int mTargetIteration = -1;  ///< iteration whose normals mDivTarget and mG hold; -1: none
     int mLastIteration = -2;    ///< the iteration of the last advance()
-    FlatBand mBand;
-    InnerRows mRows;
-    // Fields on mRows (row layout): the normals, the processed and the scratch copy, and
-    // ("aniso") grad phi; |grad phi|, phi, div N0, div N, g, kappa_c; the diffusion weights.
+    BandRows mBand;
+    InnerBand mInner;  ///< selected at each processing step
+    // Fields on mBand's rows: the normals, the processed and the scratch copy, and ("aniso")
+    // grad phi; |grad phi|, phi, div N0, div N, g, kappa_c; the diffusion weights.
     NormalField mN0, mN, mNext, mGrad;
     BigVector<float> mNormGrad, mPhi, mDivNow, mDivTarget, mG, mKappaC, mWeights;
     std::vector<ChangeSums> mBlockSums;  ///< the refit's change statistics per block

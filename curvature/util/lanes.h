@@ -188,6 +188,15 @@ CURVFLOW_INLINE L4 laneMask4(unsigned bits) {
     const L4 bit = {1, 2, 4, 8};
     return (bit & std::int64_t(bits)) == bit;
 }
+/// The same for four floats.
+CURVFLOW_INLINE I4 laneMaskF4(unsigned bits) {
+    const I4 bit = {1, 2, 4, 8};
+    return (bit & std::int32_t(bits)) == bit;
+}
+
+/// The low and the high four lanes of an F8.
+CURVFLOW_INLINE F4 low4(F8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
+CURVFLOW_INLINE F4 high4(F8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
 
 /// toDouble(F4) and widen(I4) built lane by lane, which GCC 12 compiles to one conversion
 /// (the vector conversions become two halves and an insert).
@@ -199,6 +208,14 @@ CURVFLOW_INLINE L4 asL4(I4 m) { return L4{m[0], m[1], m[2], m[3]}; }
 /// a branch per lane. The same bits either way.
 template <class Isa>
 CURVFLOW_INLINE F8 blend(I8 m, F8 a, F8 b) {
+    if constexpr (Isa::kAvx2) {
+        return m ? a : b;
+    } else {
+        return floatsOf((bitsOf(a) & m) | (bitsOf(b) & ~m));
+    }
+}
+template <class Isa>
+CURVFLOW_INLINE F4 blend(I4 m, F4 a, F4 b) {
     if constexpr (Isa::kAvx2) {
         return m ? a : b;
     } else {
