@@ -165,11 +165,10 @@ using simd::F8;
 /// math::WENO5 with its float/double promotions, GodunovsNormSqrd with std::max/min), so the
 /// same bits (tested against LevelSetTracker) in either instantiation: this source is listed
 /// in curvflow_exact_fp() (CMakeLists.txt), compiled with -ffp-contract=off.
+template <class Isa>
 struct RowEikonal {
-    template <class V>
-    CURVFLOW_INLINE static V max(V a, V b) { return a < b ? b : a; }  // std::max(a, b)
-    template <class V>
-    CURVFLOW_INLINE static V min(V a, V b) { return b < a ? b : a; }  // std::min(a, b)
+    CURVFLOW_INLINE static F8 max(F8 a, F8 b) { return simd::blend<Isa>(simd::lt<Isa>(a, b), b, a); }  // std::max(a, b)
+    CURVFLOW_INLINE static F8 min(F8 a, F8 b) { return simd::blend<Isa>(simd::lt<Isa>(b, a), b, a); }  // std::min(a, b)
 
     /// math::WENO5(v1 .. v5) with its default scale2 = 0.01f.
     CURVFLOW_INLINE static F8 weno5(F8 v1, F8 v2, F8 v3, F8 v4, F8 v5) {
@@ -220,7 +219,7 @@ struct RowEikonal {
     template <openvdb::math::BiasedGradientScheme Scheme>
     CURVFLOW_INLINE static F8 normSqGrad(const float* c, const int (&stride)[3]) {
         const F8 zero = {0, 0, 0, 0, 0, 0, 0, 0};
-        const F8 outside = simd::loadF8(c) > zero ? F8{1, 1, 1, 1, 1, 1, 1, 1} : zero;
+        const simd::I8 outside = simd::gt<Isa>(simd::loadF8(c), zero);
         F8 lenOut = zero, lenIn = zero;
         for (int a = 0; a < 3; ++a) {
             F8 up, down;
@@ -231,7 +230,7 @@ struct RowEikonal {
             lenOut = a == 0 ? o : lenOut + o;
             lenIn = a == 0 ? i : lenIn + i;
         }
-        return outside != zero ? lenOut : lenIn;
+        return simd::blend<Isa>(outside, lenOut, lenIn);
     }
 };
 
@@ -252,7 +251,7 @@ CURVFLOW_INLINE void eikonalLeafKernel(const Leaf& leaf, const float* pad, float
         if (active == 0) continue;
         const int x = row >> 3, y = row & 7;
         const float* c = pad + (x + kPad) * kPadStride[0] + (y + kPad) * kPadStride[1] + kPad;
-        const F8 normSq = RowEikonal::normSqGrad<Scheme>(c, stride);
+        const F8 normSq = RowEikonal<Isa>::template normSqGrad<Scheme>(c, stride);
         const F8 phi0 = simd::loadF8(c);
         F8 v = phi0 / (simd::sqrt(phi0 * phi0 + normSq) + tol);
         v = phi0 - vdt * v * (simd::sqrt(normSq) * vinv - one);

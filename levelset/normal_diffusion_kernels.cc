@@ -64,7 +64,7 @@ CURVFLOW_INLINE F8 across(const float* field, F8 c, const Faces& f, int k) {
 template <class Isa>
 CURVFLOW_INLINE F8 neighbour(const float* field, F8 c, const Faces& f, const unsigned (&bits)[6],
                              int k) {
-    return simd::blend<Isa>(simd::laneMask8(bits[k]), across(field, c, f, k), c);
+    return simd::blend<Isa>(simd::laneMask8<Isa>(bits[k]), across(field, c, f, k), c);
 }
 /// The difference of `field` along axis a at the voxels c: (f+ - f-) * 0.5, one-sided f+ - f-
 /// where one neighbour is missing (it reads as the voxel itself), 0 where both are.
@@ -72,7 +72,7 @@ template <class Isa>
 CURVFLOW_INLINE F8 axisDiff(const float* field, F8 c, const Faces& f, const unsigned (&bits)[6],
                             int a) {
     const F8 d = neighbour<Isa>(field, c, f, bits, 2 * a + 1) - neighbour<Isa>(field, c, f, bits, 2 * a);
-    return simd::blend<Isa>(simd::laneMask8(bits[2 * a] & bits[2 * a + 1]), d * 0.5f, d);
+    return simd::blend<Isa>(simd::laneMask8<Isa>(bits[2 * a] & bits[2 * a + 1]), d * 0.5f, d);
 }
 
 // ---- the kernels ----
@@ -109,7 +109,7 @@ CURVFLOW_INLINE void normalsKernel(const BandRows& band, const float* phi, doubl
                 g[a] = simd::keep(in, w * (simd::asD4(p) - simd::asD4(m)));
             }
             const D4 len = simd::sqrt((g[0] * g[0] + g[1] * g[1]) + g[2] * g[2]);
-            const L4 ok = (len > 0.0) & (len < std::numeric_limits<double>::infinity());
+            const L4 ok = simd::gt<Isa>(len, D4{}) & simd::lt<Isa>(len, simd::splatD4(std::numeric_limits<double>::infinity()));
             const D4 inv = 1.0 / len;  // one division, three products
             for (int a = 0; a < 3; ++a) simd::store(n[a] + o, simd::toFloat(simd::keep(ok, g[a] * inv)));
             simd::store(out.normGrad + o, simd::toFloat(simd::keep(ok, len * invDx)));
@@ -133,10 +133,10 @@ CURVFLOW_INLINE void weightsKernel(const BandRows& band, const InnerBand& inner,
         if (g) {
             const F8 gi = simd::loadF8(g + 8 * r);
             for (int k = 0; k < 6; ++k) {
-                gf[k] = simd::keep(simd::laneMask8(bits[k] & own), 0.5f * (gi + across(g, gi, f, k)));
+                gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own), 0.5f * (gi + across(g, gi, f, k)));
             }
         } else {
-            for (int k = 0; k < 6; ++k) gf[k] = simd::keep(simd::laneMask8(bits[k] & own), simd::splatF8(1.f));
+            for (int k = 0; k < 6; ++k) gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own), simd::splatF8(1.f));
         }
         F8 sum = {};
         for (int k = 0; k < 6; ++k) sum = sum + gf[k];
@@ -172,7 +172,7 @@ CURVFLOW_INLINE void diffuseKernel(const BandRows& band, const InnerBand& inner,
             m[k] = sum;
         }
         const F8 len2 = (m[0] * m[0] + m[1] * m[1]) + m[2] * m[2];
-        const I8 ok = (len2 > 0.f) & simd::laneMask8(inner.lanes[r]);
+        const I8 ok = simd::gt<Isa>(len2, F8{}) & simd::laneMask8<Isa>(inner.lanes[r]);
         const F8 inv = simd::blend<Isa>(ok, 1.f / simd::sqrt(len2), simd::splatF8(1.f));
         for (int k = 0; k < 3; ++k) simd::store(out[k] + 8 * r, simd::blend<Isa>(ok, m[k] * inv, c[k]));
     }
@@ -189,7 +189,7 @@ constexpr float kExpP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f
                             4.1665795894e-2f, 1.6666665459e-1f, 5.0000001201e-1f};
 template <class Isa>
 CURVFLOW_INLINE F8 expNonPositive(F8 x) {
-    const I8 in = x >= kExpLow;
+    const I8 in = simd::ge<Isa>(x, simd::splatF8(kExpLow));
     const F8 xc = simd::blend<Isa>(in, x, simd::splatF8(kExpLow));
     const F8 n = (xc * kLog2e + kRound) - kRound;
     const F8 r = (xc - n * kExpC1) - n * kExpC2;
@@ -218,7 +218,7 @@ CURVFLOW_INLINE void conductanceKernel(const BandRows& band, const InnerBand& in
                 v2 = v2 + d * d;
             }
         }
-        simd::store(g + 8 * r, simd::keep(simd::laneMask8(inner.lanes[r]), expNonPositive<Isa>(-v2 * inv2mu2)));
+        simd::store(g + 8 * r, simd::keep(simd::laneMask8<Isa>(inner.lanes[r]), expNonPositive<Isa>(-v2 * inv2mu2)));
     }
 }
 
@@ -233,7 +233,7 @@ CURVFLOW_INLINE void divergenceKernel(const BandRows& band, const InnerBand& inn
         faceBits(inner.lanes.data(), r, f, bits);
         F8 d = {};
         for (int a = 0; a < 3; ++a) d = d + axisDiff<Isa>(n[a], simd::loadF8(n[a] + 8 * r), f, bits, a);
-        simd::store(div + 8 * r, simd::keep(simd::laneMask8(inner.lanes[r]), d * invDx));
+        simd::store(div + 8 * r, simd::keep(simd::laneMask8<Isa>(inner.lanes[r]), d * invDx));
     }
 }
 
@@ -244,7 +244,7 @@ CURVFLOW_INLINE void compactKernel(const BandRows& band, const InnerBand& inner,
     for (std::size_t i = b; i < e; ++i) {
         const std::size_t r = std::size_t(inner.rows[i]);
         const F8 c = simd::loadF8(phi + 8 * r);
-        const unsigned near = simd::bitsOfMask(simd::abs(c) < limit) & inner.lanes[r];
+        const unsigned near = simd::bitsOfMask(simd::lt<Isa>(simd::abs(c), simd::splatF8(limit))) & inner.lanes[r];
         if (near == 0) {
             simd::store(kappa + 8 * r, F8{});
             continue;
@@ -256,7 +256,7 @@ CURVFLOW_INLINE void compactKernel(const BandRows& band, const InnerBand& inner,
         for (int a = 0; a < 3; ++a) gi[a] = simd::loadF8(grad[a] + 8 * r);
         // the central normal's 1 / |grad phi|, for the faces without a voxel across
         const F8 gl = simd::sqrt((gi[0] * gi[0] + gi[1] * gi[1]) + gi[2] * gi[2]);
-        const F8 inv = simd::keep(gl > 0.f, 1.f / gl);
+        const F8 inv = simd::keep(simd::gt<Isa>(gl, F8{}), 1.f / gl);
         F8 sum = {};
         for (int a = 0; a < 3; ++a) {
             const int c1 = a == 0 ? 1 : 0, c2 = a == 2 ? 1 : 2;  // the other two axes, ascending
@@ -268,12 +268,12 @@ CURVFLOW_INLINE void compactKernel(const BandRows& band, const InnerBand& inner,
                 const F8 t1 = 0.5f * (gi[c1] + across(grad[c1], gi[c1], f, k));
                 const F8 t2 = 0.5f * (gi[c2] + across(grad[c2], gi[c2], f, k));
                 const F8 len2 = (d * d + t1 * t1) + t2 * t2;
-                face[s] = simd::blend<Isa>(simd::laneMask8(bits[k]),
-                                           simd::keep(len2 > 0.f, d / simd::sqrt(len2)), gi[a] * inv);
+                face[s] = simd::blend<Isa>(simd::laneMask8<Isa>(bits[k]),
+                                           simd::keep(simd::gt<Isa>(len2, F8{}), d / simd::sqrt(len2)), gi[a] * inv);
             }
             sum = sum + (face[1] - face[0]);
         }
-        simd::store(kappa + 8 * r, simd::keep(simd::laneMask8(near), sum * invDx));
+        simd::store(kappa + 8 * r, simd::keep(simd::laneMask8<Isa>(near), sum * invDx));
     }
 }
 
@@ -322,7 +322,7 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
             const D4 absP = simd::abs(p);
             if (g) {  // odd-even damping, near the interface, edge-stopped
                 const D4 damp = simd::loadF4AsD4(g + o) * (simd::loadF4AsD4(kappaC + o) - now);
-                force = simd::blend<Isa>(absP < ripple, force + damp, force);
+                force = simd::blend<Isa>(simd::lt<Isa>(absP, simd::splatD4(ripple)), force + damp, force);
             }
             const F4 inc = simd::toFloat((dt * simd::loadF4AsD4(normGrad + o)) * force);
             const F4 q = pf + inc;
@@ -339,9 +339,9 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
                 simd::store(leaf, v);
             }
             const L4 in = simd::laneMask4(bits);
-            const L4 isFinite = simd::abs(simd::asD4(q)) <= maxFloat;
+            const L4 isFinite = simd::le<Isa>(simd::abs(simd::asD4(q)), simd::splatD4(maxFloat));
             bad = bad | (in & ~isFinite);
-            const L4 use = in & isFinite & (absP < dx);
+            const L4 use = in & isFinite & simd::lt<Isa>(absP, simd::splatD4(dx));
             const D4 dv = simd::keep(use, simd::asD4(inc) / dx);
             maxAbs = simd::max<Isa>(maxAbs, simd::abs(dv));
             // voxel by voxel in inner order (a voxel not counted adds +0, which changes no sum)

@@ -202,6 +202,7 @@ struct Sums4 {
 /// PaddedLeaf, added to `sums` in the lanes set in `lanes` that have |grad phi| > 0 and
 /// finite (a lane with an infinite kT^2 clears sums.finite instead). No branch per voxel:
 /// the lanes left out add an exact +0.
+template <class Isa>
 CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coord& ijk,
                               const Frame& f, Sums4& sums) {
     D4 d[3];
@@ -210,9 +211,9 @@ CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coo
     const D4 zero = {0, 0, 0, 0};
     const D4 gn = t.len * f.invDx;  // |grad phi|, world units
     // x - x is 0 exactly when x is finite
-    const L4 use = simd::maskOfBits4(lanes) & (t.g2 > 0.0) & ((gn - gn) == 0.0);
-    const D4 kT2 = simd::select(t.t > 0.0, t.t, zero);  // std::max(0.0, t): NaN gives 0
-    const L4 finite = (kT2 - kT2) == 0.0;
+    const L4 use = simd::laneMask4(lanes) & simd::gt<Isa>(t.g2, zero) & simd::eq<Isa>(gn - gn, zero);
+    const D4 kT2 = simd::blend<Isa>(simd::gt<Isa>(t.t, zero), t.t, zero);  // std::max(0.0, t): NaN gives 0
+    const L4 finite = simd::eq<Isa>(kT2 - kT2, zero);
     if (simd::bitsOfMask(use & ~finite)) sums.finite = false;
     const L4 keep = use & finite;
     D4 xw[3];
@@ -255,6 +256,7 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
     bool filled = false;
     const auto& mask = leaf.getValueMask();
     const F8 maxFloat = simd::splatF8(std::numeric_limits<float>::max());
+    const F8 dxBound = simd::splatF8(frame.dxBound), epsBound = simd::splatF8(frame.epsBound);
     for (int row = 0; row < 64; ++row) {
         // the mask's words as bytes: byte (8 x + y) holds the z-bits of row (x, y)
         const unsigned active =
@@ -262,9 +264,9 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         if (active == 0) continue;
         // per z: |p| finite, |p| < dx, |p| < eps (false for NaN: ordered comparisons)
         const F8 p = simd::abs(simd::loadF8(data + 8 * row));
-        const unsigned finite = simd::bitsOfMask(p <= maxFloat);
-        const unsigned inside = simd::bitsOfMask(p < frame.dxBound);
-        const unsigned near = simd::bitsOfMask(p < frame.epsBound) & active;
+        const unsigned finite = simd::bitsOfMask(simd::le<Isa>(p, maxFloat));
+        const unsigned inside = simd::bitsOfMask(simd::lt<Isa>(p, dxBound));
+        const unsigned near = simd::bitsOfMask(simd::lt<Isa>(p, epsBound)) & active;
         s.band += std::size_t(popcount64(active));
         s.interface += std::size_t(popcount64(inside & active));
         if ((finite & active) != active) s.finite = false;
@@ -277,7 +279,7 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         for (int z0 = 0; z0 < 8; z0 += 4) {
             const unsigned bits = (near >> z0) & 0xfu;
             if (bits == 0) continue;
-            addTerms(v.at(x, y, z0), bits, leaf.origin().offsetBy(x, y, z0), frame, lanes);
+            addTerms<Isa>(v.at(x, y, z0), bits, leaf.origin().offsetBy(x, y, z0), frame, lanes);
         }
     }
     for (int l = 0; l < 4; ++l) {  // lane order: thread-count independent

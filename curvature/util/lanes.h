@@ -178,30 +178,69 @@ CURVFLOW_INLINE F8 shiftInLast(F8 v, float x) {
     return __builtin_shufflevector(v, xs, 1, 2, 3, 4, 5, 6, 7, 8);
 }
 
-/// maskOfBits8 / maskOfBits4 by a vector-scalar AND: one broadcast instruction (GCC 12
-/// builds splatI8's `I8{} + x`, and a returned initialiser, from eight inserts).
-CURVFLOW_INLINE I8 laneMask8(unsigned bits) {
-    const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
-    return (bit & std::int32_t(bits)) == bit;
-}
-CURVFLOW_INLINE L4 laneMask4(unsigned bits) {
-    const L4 bit = {1, 2, 4, 8};
-    return (bit & std::int64_t(bits)) == bit;
-}
-/// The same for four floats.
-CURVFLOW_INLINE I4 laneMaskF4(unsigned bits) {
-    const I4 bit = {1, 2, 4, 8};
-    return (bit & std::int32_t(bits)) == bit;
-}
-
-/// The low and the high four lanes of an F8.
+/// The low and the high four lanes of an F8; an I8 from two I4.
 CURVFLOW_INLINE F4 low4(F8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
 CURVFLOW_INLINE F4 high4(F8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
+CURVFLOW_INLINE I8 join(I4 lo, I4 hi) { return __builtin_shufflevector(lo, hi, 0, 1, 2, 3, 4, 5, 6, 7); }
 
 /// toDouble(F4) and widen(I4) built lane by lane, which GCC 12 compiles to one conversion
 /// (the vector conversions become two halves and an insert).
 CURVFLOW_INLINE D4 asD4(F4 x) { return D4{x[0], x[1], x[2], x[3]}; }
 CURVFLOW_INLINE L4 asL4(I4 m) { return L4{m[0], m[1], m[2], m[3]}; }
+
+// Comparisons lane by lane in the instantiation Isa. The plain instantiation compares the
+// two 16-byte halves: without AVX, GCC 12 compares a 32-byte vector lane by lane, with
+// branches. The same masks either way.
+namespace lanes {
+typedef double D2 __attribute__((vector_size(16)));
+struct Lt { template <class V> CURVFLOW_INLINE static auto of(V a, V b) { return a < b; } };
+struct Le { template <class V> CURVFLOW_INLINE static auto of(V a, V b) { return a <= b; } };
+struct Gt { template <class V> CURVFLOW_INLINE static auto of(V a, V b) { return a > b; } };
+struct Ge { template <class V> CURVFLOW_INLINE static auto of(V a, V b) { return a >= b; } };
+struct Eq { template <class V> CURVFLOW_INLINE static auto of(V a, V b) { return a == b; } };
+template <class Isa, class Op>
+CURVFLOW_INLINE I8 compare(F8 a, F8 b) {
+    if constexpr (Isa::kAvx2) {
+        return Op::of(a, b);
+    } else {
+        return join(Op::of(low4(a), low4(b)), Op::of(high4(a), high4(b)));
+    }
+}
+template <class Isa, class Op>
+CURVFLOW_INLINE L4 compare(D4 a, D4 b) {
+    if constexpr (Isa::kAvx2) {
+        return Op::of(a, b);
+    } else {
+        const D2 alo = {a[0], a[1]}, ahi = {a[2], a[3]}, blo = {b[0], b[1]}, bhi = {b[2], b[3]};
+        const auto lo = Op::of(alo, blo), hi = Op::of(ahi, bhi);
+        return L4{lo[0], lo[1], hi[0], hi[1]};
+    }
+}
+}  // namespace lanes
+/// a < b, a <= b, a > b, a >= b, a == b for F8 and D4 lanes.
+template <class Isa, class V> CURVFLOW_INLINE auto lt(V a, V b) { return lanes::compare<Isa, lanes::Lt>(a, b); }
+template <class Isa, class V> CURVFLOW_INLINE auto le(V a, V b) { return lanes::compare<Isa, lanes::Le>(a, b); }
+template <class Isa, class V> CURVFLOW_INLINE auto gt(V a, V b) { return lanes::compare<Isa, lanes::Gt>(a, b); }
+template <class Isa, class V> CURVFLOW_INLINE auto ge(V a, V b) { return lanes::compare<Isa, lanes::Ge>(a, b); }
+template <class Isa, class V> CURVFLOW_INLINE auto eq(V a, V b) { return lanes::compare<Isa, lanes::Eq>(a, b); }
+
+/// maskOfBits8 / maskOfBits4 computed by a vector-scalar AND and a comparison (GCC 12 builds
+/// splatI8's `I8{} + x`, and a returned initialiser, from eight inserts), the eight lanes by
+/// halves in the plain instantiation (see the comparisons above).
+CURVFLOW_INLINE I4 laneMaskF4(unsigned bits) {
+    const I4 bit = {1, 2, 4, 8};
+    return (bit & std::int32_t(bits)) == bit;
+}
+CURVFLOW_INLINE L4 laneMask4(unsigned bits) { return asL4(laneMaskF4(bits)); }
+template <class Isa>
+CURVFLOW_INLINE I8 laneMask8(unsigned bits) {
+    if constexpr (Isa::kAvx2) {
+        const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+        return (bit & std::int32_t(bits)) == bit;
+    } else {
+        return join(laneMaskF4(bits & 0xfu), laneMaskF4(bits >> 4));
+    }
+}
 
 /// m ? a : b lane by lane (m from a comparison) in the instantiation Isa: AVX2's blend; in
 /// the plain one (a & m) | (b & ~m), since without AVX GCC splits a 32-byte `m ? a : b` into
@@ -232,6 +271,6 @@ CURVFLOW_INLINE D4 blend(L4 m, D4 a, D4 b) {
 }
 /// max(a, b) lane by lane, as std::max (a where neither is greater).
 template <class Isa>
-CURVFLOW_INLINE D4 max(D4 a, D4 b) { return blend<Isa>(a < b, b, a); }
+CURVFLOW_INLINE D4 max(D4 a, D4 b) { return blend<Isa>(lt<Isa>(a, b), b, a); }
 
 }  // namespace curvflow::simd
