@@ -56,7 +56,9 @@ void BandRows::build(openvdb::FloatGrid& grid, bool threaded) {
         float* values = leaf.buffer().data();
         for (unsigned r = 0; r < 64; ++r) {
             const unsigned bits =
-                unsigned(mask.template getWord<std::uint64_t>(openvdb::Index(r >> 3)) >> (8 * (r & 7))) & 0xffu;
+                unsigned(mask.template getWord<std::uint64_t>(openvdb::Index(r >> 3)) >>
+                         (8 * (r & 7))) &
+                0xffu;
             if (!bits) continue;
             mRowOfKey[64 * n + r] = std::int32_t(active.size());
             keys.push_back(std::uint32_t(64 * n + r));
@@ -73,7 +75,8 @@ void BandRows::build(openvdb::FloatGrid& grid, bool threaded) {
             const int x = int((key >> 3) & 7), y = int(key & 7);
             const auto& f = face[n];
             auto at = [&](std::int32_t leaf, int xx, int yy) -> std::int32_t {
-                return leaf < 0 ? 0 : mRowOfKey[std::uint32_t(leaf) * 64 + std::uint32_t(xx * 8 + yy)];
+                return leaf < 0 ? 0
+                                : mRowOfKey[std::uint32_t(leaf) * 64 + std::uint32_t(xx * 8 + yy)];
             };
             const std::int32_t self = std::int32_t(n);
             nb[0][r] = x > 0 ? at(self, x - 1, y) : at(f[0], 7, y);
@@ -84,7 +87,8 @@ void BandRows::build(openvdb::FloatGrid& grid, bool threaded) {
             nb[5][r] = at(f[5], x, y);
             // edge voxels: active, with an inactive face neighbour
             const unsigned own = active[r];
-            const unsigned down = ((own << 1) | (unsigned(active[std::size_t(nb[4][r])]) >> 7)) & 0xffu;
+            const unsigned down =
+                ((own << 1) | (unsigned(active[std::size_t(nb[4][r])]) >> 7)) & 0xffu;
             const unsigned up = (own >> 1) | ((unsigned(active[std::size_t(nb[5][r])]) & 1u) << 7);
             unsigned inner = down & up;
             for (int k = 0; k < 4; ++k) inner &= active[std::size_t(nb[std::size_t(k)][r])];
@@ -105,7 +109,8 @@ void BandRows::build(openvdb::FloatGrid& grid, bool threaded) {
 void BandRows::load(float* phi, bool threaded) const {
     std::memset(phi, 0, 8 * sizeof(float));  // row 0, the empty row
     forEachBlock(rows() - 1, threaded, [&](std::size_t b, std::size_t e) {
-        for (std::size_t r = b + 1; r < e + 1; ++r) std::memcpy(phi + 8 * r, data[r], 8 * sizeof(float));
+        for (std::size_t r = b + 1; r < e + 1; ++r)
+            std::memcpy(phi + 8 * r, data[r], 8 * sizeof(float));
     });
 }
 

@@ -25,9 +25,8 @@ constexpr std::size_t kBlock = 2048;
 /// Run body(begin, end) over the blocks [k kBlock, (k + 1) kBlock) of [0, n).
 template <class BodyT>
 void forEachBlock(std::size_t n, bool threaded, const BodyT& body) {
-    forEachLeaf((n + kBlock - 1) / kBlock, threaded, [&](std::size_t k) {
-        body(k * kBlock, std::min(n, (k + 1) * kBlock));
-    });
+    forEachLeaf((n + kBlock - 1) / kBlock, threaded,
+                [&](std::size_t k) { body(k * kBlock, std::min(n, (k + 1) * kBlock)); });
 }
 
 /// The band, every active voxel of phi, as rows of eight voxels along z: one leaf, one x, one
@@ -43,8 +42,8 @@ void forEachBlock(std::size_t n, bool threaded, const BodyT& body) {
 /// topology (after each rebuild of the band); a renormalisation in place keeps the leaf
 /// buffers, so the rows stay valid.
 struct BandRows {
-    BigVector<float*> data;           ///< per row: its eight values in the leaf buffer
-    BigVector<std::uint8_t> active;   ///< per row: bit z set where lane z is an active voxel
+    BigVector<float*> data;          ///< per row: its eight values in the leaf buffer
+    BigVector<std::uint8_t> active;  ///< per row: bit z set where lane z is an active voxel
     /// per row: the rows holding its -x, +x, -y, +y neighbours (the same lanes) and its -z,
     /// +z rows (the rows continuing it into the leaves below and above in z); 0: none
     std::array<BigVector<std::int32_t>, 6> nb;
@@ -81,8 +80,8 @@ struct InnerBand {
     void select(const BandRows& band, const float* phi, float limit, bool threaded);
     /// The entry of `rows` holding inner voxel k (k < count).
     std::size_t entryOf(std::size_t k) const {
-        return std::size_t(std::upper_bound(first.begin(), first.end(), std::int32_t(k)) -
-                           first.begin()) - 1;
+        const auto after = std::upper_bound(first.begin(), first.end(), std::int32_t(k));
+        return std::size_t(after - first.begin()) - 1;
     }
 };
 

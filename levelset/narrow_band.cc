@@ -167,8 +167,13 @@ using simd::F8;
 /// in curvflow_exact_fp() (CMakeLists.txt), compiled with -ffp-contract=off.
 template <class Isa>
 struct RowEikonal {
-    CURVFLOW_INLINE static F8 max(F8 a, F8 b) { return simd::blend<Isa>(simd::lt<Isa>(a, b), b, a); }  // std::max(a, b)
-    CURVFLOW_INLINE static F8 min(F8 a, F8 b) { return simd::blend<Isa>(simd::lt<Isa>(b, a), b, a); }  // std::min(a, b)
+    /// std::max(a, b) and std::min(a, b) lane by lane.
+    CURVFLOW_INLINE static F8 max(F8 a, F8 b) {
+        return simd::blend<Isa>(simd::lt<Isa>(a, b), b, a);
+    }
+    CURVFLOW_INLINE static F8 min(F8 a, F8 b) {
+        return simd::blend<Isa>(simd::lt<Isa>(b, a), b, a);
+    }
 
     /// math::WENO5(v1 .. v5) with its default scale2 = 0.01f.
     CURVFLOW_INLINE static F8 weno5(F8 v1, F8 v2, F8 v3, F8 v4, F8 v5) {

@@ -16,8 +16,9 @@ namespace curvflow::levelset {
 
 /// @brief The upwind gradient of the tracker's Eikonal renormalisation (OpenVDB's
 /// BiasedGradientScheme; we do not re-derive it). `Hjweno5` (default): fifth-order HJ-WENO.
-/// `Second`: second-order ENO, about 3x cheaper per call and more dissipative at the grid
-/// scale, which for "iso" removes more of what the flow leaves (docs/benchmarks.md).
+/// `Second`: second-order ENO, much cheaper per call (a 3-point instead of a 6-point upwind
+/// stencil per axis) and more dissipative at the grid scale, which for "iso" removes more of
+/// what the flow leaves (docs/benchmarks.md).
 /// `First`: first-order upwind, cheapest, and it moves a clean sphere (a baseline).
 enum class RenormScheme { Hjweno5, Second, First };
 
@@ -59,9 +60,10 @@ struct RenormScratch {
 /// without the dilation and the trim of renormalize(), then clamp values to +-background.
 /// The values come out bit for bit those of renormalizeInPlaceByTracker() (tested); what
 /// differs is how the stencil is read: from a padded copy of each leaf and its face
-/// neighbours instead of through tree accessors, about 3x faster (docs/benchmarks.md).
-/// Valid while the interface is well inside the band. Every active voxel keeps its leaf,
-/// offset and leaf-buffer address.
+/// neighbours instead of through tree accessors, and eight voxels of a row at a time (one
+/// kernel over curvature/util/lanes.h, in the instruction set simd::active() names; the same
+/// bits either way). Faster (docs/benchmarks.md). Valid while the interface is well inside
+/// the band. Every active voxel keeps its leaf, offset and leaf-buffer address.
 void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
                         RenormScheme scheme = RenormScheme::Hjweno5,
                         RenormScratch* scratch = nullptr);
@@ -70,7 +72,7 @@ void renormalizeInPlace(openvdb::FloatGrid& phi, int iterations, bool threaded =
 /// interface: LevelSetTracker::track's three steps (dilate the active voxels by one face
 /// layer, `iterations` Eikonal iterations, trim the voxels at or beyond +-background and
 /// prune), with the iterations done by renormalizeInPlace(). The values and the topology come
-/// out bit for bit those of renormalizeByTracker() (tested), 5-10x faster.
+/// out bit for bit those of renormalizeByTracker() (tested), much faster (docs/benchmarks.md).
 void renormalize(openvdb::FloatGrid& phi, int iterations, bool threaded = true,
                  RenormScheme scheme = RenormScheme::Hjweno5, RenormScratch* scratch = nullptr);
 

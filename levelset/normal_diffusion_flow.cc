@@ -22,13 +22,14 @@
 ///      a rebuild soon after would otherwise force a second processing.
 ///
 /// The maths of each step as it is computed (index units unless said; every field lives on
-/// the inner band's rows, band_layout.h, and the kernels, normal_diffusion_kernels.cc, do
-/// these operations in this order, eight or four voxels at a time):
+/// the band's rows, the inner band is a lane mask on them, band_layout.h; the kernels,
+/// normal_diffusion_kernels.cc, do these operations in this order, eight or four voxels at a
+/// time):
 ///
-///   normals      in doubles: g_a = (phi(+a) - phi(-a)) / 2, or phi(+a) - phi(-a) where one
-///                of them is the voxel itself (a neighbour outside the band); |g| =
+///   normals      in doubles: g_a = (phi(+a) - phi(-a)) * 0.5, or phi(+a) - phi(-a) where
+///                one of them is the voxel itself (a neighbour outside the band); |g| =
 ///                sqrt((g_x^2 + g_y^2) + g_z^2); N0 = float(g * (1 / |g|)), |grad phi| =
-///                float(|g| / dx); both 0 where |g| is 0 or not finite.
+///                float(|g| * (1 / dx)); both 0 where |g| is 0 or not finite.
 ///   differences  D_a f = (f(+a) - f(-a)) * 0.5 in floats, where a neighbour that is not an
 ///                inner voxel reads as the voxel itself: one-sided where one is missing (no
 ///                halving), 0 where both are.
@@ -43,7 +44,8 @@
 ///   compact      kappa_c = sum over a of (n_a(+1/2) - n_a(-1/2)) * (1 / dx), where n_a(+1/2)
 ///                = d / sqrt((d^2 + t1^2) + t2^2), d = phi(+a) - phi, t1, t2 the means of the
 ///                other two components of grad phi (as floats) at the face's two voxels; a
-///                face without a voxel across gives the central normal g_a / |g|.
+///                face without a voxel across gives the central normal g_a * (1 / |g|), in
+///                floats, 0 where |g| is 0.
 ///   refit        in doubles, force = div N0 - div N, plus g (kappa_c - div N0) where |phi|
 ///                < 1.5 dx ("aniso"); inc = float((dt |grad phi|) force); phi' = phi + inc in
 ///                floats. Statistics on the voxels with |phi| < dx and phi' finite: dv =
@@ -54,7 +56,9 @@
 /// The step is a function of phi alone (which voxels are active, and their values), so a
 /// run resumed from a snapshot continues exactly as the uninterrupted run. Which
 /// instantiation of the kernels runs (simd::active()) is read once per advance(); both give
-/// the same bits.
+/// the same bits. This source, like the kernels', is listed in curvflow_exact_fp()
+/// (CMakeLists.txt): the refit's statistics are combined here in doubles, and a fused
+/// multiply-add (-ffp-contract) would change their last bits.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -177,7 +181,8 @@ protected:
             const float* g = nullptr;
             if (mAnisotropic) {
                 diffuse(k, nullptr, mParams.regularizationIterations, mN0, mN);  // regularised
-                const float inv2mu2 = float(1.0 / (2.0 * mParams.conductance * mParams.conductance));
+                const float inv2mu2 =
+                    float(1.0 / (2.0 * mParams.conductance * mParams.conductance));
                 overRows([&](std::size_t b, std::size_t e) {
                     k.conductance(mBand, mInner, mN, inv2mu2, mG.data(), b, e);
                 });

@@ -9,10 +9,11 @@
 /// order written there, so the two instantiations, and any split of the rows into blocks,
 /// give the same bits.
 ///
-/// Lanes that are not inner voxels (or not active, for the normals) compute something
-/// (branches per lane would cost more) and are then masked: every output there is +0. A
-/// neighbour that is not an inner voxel is read as some finite value and either masked or
-/// weighed by +0 (adding +-0 to a sum that is not -0 leaves its bits as they are).
+/// Lanes that are not inner voxels (not active ones, for the normals) compute something
+/// (branches per lane would cost more) and are then masked: the output there is +0, or the
+/// value the lane had (the diffusion), finite either way. A neighbour that is not an inner
+/// voxel is read as such a finite value and either masked or weighed by +0 (adding +-0 to a
+/// sum that is not -0 leaves its bits as they are).
 #include "levelset/normal_diffusion_kernels.h"
 
 #include <cmath>
@@ -27,8 +28,8 @@ namespace curvflow::levelset::detail {
 namespace {
 using simd::D4;
 using simd::F4;
-using simd::I4;
 using simd::F8;
+using simd::I4;
 using simd::I8;
 using simd::L4;
 
@@ -71,7 +72,8 @@ CURVFLOW_INLINE F8 neighbour(const float* field, F8 c, const Faces& f, const uns
 template <class Isa>
 CURVFLOW_INLINE F8 axisDiff(const float* field, F8 c, const Faces& f, const unsigned (&bits)[6],
                             int a) {
-    const F8 d = neighbour<Isa>(field, c, f, bits, 2 * a + 1) - neighbour<Isa>(field, c, f, bits, 2 * a);
+    const F8 d =
+        neighbour<Isa>(field, c, f, bits, 2 * a + 1) - neighbour<Isa>(field, c, f, bits, 2 * a);
     return simd::blend<Isa>(simd::laneMask8<Isa>(bits[2 * a] & bits[2 * a + 1]), d * 0.5f, d);
 }
 
@@ -105,13 +107,17 @@ CURVFLOW_INLINE void normalsKernel(const BandRows& band, const float* phi, doubl
                 const F4 p = h ? simd::high4(plus[a]) : simd::low4(plus[a]);
                 const F4 m = h ? simd::high4(minus[a]) : simd::low4(minus[a]);
                 const unsigned both = ((bits[2 * a] & bits[2 * a + 1]) >> h) & 0xfu;
-                const D4 w = simd::blend<Isa>(simd::laneMask4(both), simd::splatD4(0.5), simd::splatD4(1.0));
+                const D4 w =
+                    simd::blend<Isa>(simd::laneMask4(both), simd::splatD4(0.5), simd::splatD4(1.0));
                 g[a] = simd::keep(in, w * (simd::asD4(p) - simd::asD4(m)));
             }
             const D4 len = simd::sqrt((g[0] * g[0] + g[1] * g[1]) + g[2] * g[2]);
-            const L4 ok = simd::gt<Isa>(len, D4{}) & simd::lt<Isa>(len, simd::splatD4(std::numeric_limits<double>::infinity()));
+            const L4 ok =
+                simd::gt<Isa>(len, D4{}) &
+                simd::lt<Isa>(len, simd::splatD4(std::numeric_limits<double>::infinity()));
             const D4 inv = 1.0 / len;  // one division, three products
-            for (int a = 0; a < 3; ++a) simd::store(n[a] + o, simd::toFloat(simd::keep(ok, g[a] * inv)));
+            for (int a = 0; a < 3; ++a)
+                simd::store(n[a] + o, simd::toFloat(simd::keep(ok, g[a] * inv)));
             simd::store(out.normGrad + o, simd::toFloat(simd::keep(ok, len * invDx)));
             if (out.grad) {
                 for (int a = 0; a < 3; ++a) simd::store(grad[a] + o, simd::toFloat(g[a]));
@@ -133,10 +139,12 @@ CURVFLOW_INLINE void weightsKernel(const BandRows& band, const InnerBand& inner,
         if (g) {
             const F8 gi = simd::loadF8(g + 8 * r);
             for (int k = 0; k < 6; ++k) {
-                gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own), 0.5f * (gi + across(g, gi, f, k)));
+                gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own),
+                                   0.5f * (gi + across(g, gi, f, k)));
             }
         } else {
-            for (int k = 0; k < 6; ++k) gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own), simd::splatF8(1.f));
+            for (int k = 0; k < 6; ++k)
+                gf[k] = simd::keep(simd::laneMask8<Isa>(bits[k] & own), simd::splatF8(1.f));
         }
         F8 sum = {};
         for (int k = 0; k < 6; ++k) sum = sum + gf[k];
@@ -174,7 +182,8 @@ CURVFLOW_INLINE void diffuseKernel(const BandRows& band, const InnerBand& inner,
         const F8 len2 = (m[0] * m[0] + m[1] * m[1]) + m[2] * m[2];
         const I8 ok = simd::gt<Isa>(len2, F8{}) & simd::laneMask8<Isa>(inner.lanes[r]);
         const F8 inv = simd::blend<Isa>(ok, 1.f / simd::sqrt(len2), simd::splatF8(1.f));
-        for (int k = 0; k < 3; ++k) simd::store(out[k] + 8 * r, simd::blend<Isa>(ok, m[k] * inv, c[k]));
+        for (int k = 0; k < 3; ++k)
+            simd::store(out[k] + 8 * r, simd::blend<Isa>(ok, m[k] * inv, c[k]));
     }
 }
 
@@ -202,8 +211,8 @@ CURVFLOW_INLINE F8 expNonPositive(F8 x) {
 
 template <class Isa>
 CURVFLOW_INLINE void conductanceKernel(const BandRows& band, const InnerBand& inner,
-                                       const NormalField& n, float inv2mu2, float* g,
-                                       std::size_t b, std::size_t e) {
+                                       const NormalField& n, float inv2mu2, float* g, std::size_t b,
+                                       std::size_t e) {
     for (std::size_t i = b; i < e; ++i) {
         const std::size_t r = std::size_t(inner.rows[i]);
         const Faces f = facesOf(band, r);
@@ -218,33 +227,36 @@ CURVFLOW_INLINE void conductanceKernel(const BandRows& band, const InnerBand& in
                 v2 = v2 + d * d;
             }
         }
-        simd::store(g + 8 * r, simd::keep(simd::laneMask8<Isa>(inner.lanes[r]), expNonPositive<Isa>(-v2 * inv2mu2)));
+        simd::store(g + 8 * r, simd::keep(simd::laneMask8<Isa>(inner.lanes[r]),
+                                          expNonPositive<Isa>(-v2 * inv2mu2)));
     }
 }
 
 template <class Isa>
 CURVFLOW_INLINE void divergenceKernel(const BandRows& band, const InnerBand& inner,
-                                      const NormalField& n, float invDx, float* div,
-                                      std::size_t b, std::size_t e) {
+                                      const NormalField& n, float invDx, float* div, std::size_t b,
+                                      std::size_t e) {
     for (std::size_t i = b; i < e; ++i) {
         const std::size_t r = std::size_t(inner.rows[i]);
         const Faces f = facesOf(band, r);
         unsigned bits[6];
         faceBits(inner.lanes.data(), r, f, bits);
         F8 d = {};
-        for (int a = 0; a < 3; ++a) d = d + axisDiff<Isa>(n[a], simd::loadF8(n[a] + 8 * r), f, bits, a);
+        for (int a = 0; a < 3; ++a)
+            d = d + axisDiff<Isa>(n[a], simd::loadF8(n[a] + 8 * r), f, bits, a);
         simd::store(div + 8 * r, simd::keep(simd::laneMask8<Isa>(inner.lanes[r]), d * invDx));
     }
 }
 
 template <class Isa>
 CURVFLOW_INLINE void compactKernel(const BandRows& band, const InnerBand& inner, const float* phi,
-                                   const NormalField& grad, float limit, float invDx,
-                                   float* kappa, std::size_t b, std::size_t e) {
+                                   const NormalField& grad, float limit, float invDx, float* kappa,
+                                   std::size_t b, std::size_t e) {
     for (std::size_t i = b; i < e; ++i) {
         const std::size_t r = std::size_t(inner.rows[i]);
         const F8 c = simd::loadF8(phi + 8 * r);
-        const unsigned near = simd::bitsOfMask(simd::lt<Isa>(simd::abs(c), simd::splatF8(limit))) & inner.lanes[r];
+        const unsigned near =
+            simd::bitsOfMask(simd::lt<Isa>(simd::abs(c), simd::splatF8(limit))) & inner.lanes[r];
         if (near == 0) {
             simd::store(kappa + 8 * r, F8{});
             continue;
@@ -268,8 +280,9 @@ CURVFLOW_INLINE void compactKernel(const BandRows& band, const InnerBand& inner,
                 const F8 t1 = 0.5f * (gi[c1] + across(grad[c1], gi[c1], f, k));
                 const F8 t2 = 0.5f * (gi[c2] + across(grad[c2], gi[c2], f, k));
                 const F8 len2 = (d * d + t1 * t1) + t2 * t2;
-                face[s] = simd::blend<Isa>(simd::laneMask8<Isa>(bits[k]),
-                                           simd::keep(simd::gt<Isa>(len2, F8{}), d / simd::sqrt(len2)), gi[a] * inv);
+                face[s] = simd::blend<Isa>(
+                    simd::laneMask8<Isa>(bits[k]),
+                    simd::keep(simd::gt<Isa>(len2, F8{}), d / simd::sqrt(len2)), gi[a] * inv);
             }
             sum = sum + (face[1] - face[0]);
         }
@@ -294,7 +307,7 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
     float* const* const data = f.band->data.data();
     float* const phi = f.phi;
     const float *const divNow = f.divNow, *const divTarget = f.divTarget,
-                *const normGrad = f.normGrad, *const g = f.g, *const kappaC = f.kappaC;
+                       *const normGrad = f.normGrad, *const g = f.g, *const kappaC = f.kappaC;
     const double dt = f.dt, dx = f.dx, ripple = f.ripple;
     const double maxFloat = std::numeric_limits<float>::max();
     const std::size_t entries = inner.rows.size();
@@ -309,7 +322,8 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
         // lane by lane (the rest of the row is another block's)
         const bool shared = k0 < std::ptrdiff_t(lo) || k0 + popcount64(lanes) > std::ptrdiff_t(hi);
         if (shared) {
-            lanes = lowestBits(lanes, std::ptrdiff_t(hi) - k0) & ~lowestBits(lanes, std::ptrdiff_t(lo) - k0);
+            lanes = lowestBits(lanes, std::ptrdiff_t(hi) - k0) &
+                    ~lowestBits(lanes, std::ptrdiff_t(lo) - k0);
         }
         for (unsigned h = 0; h < 8; h += 4) {
             const unsigned bits = (lanes >> h) & 0xfu;
@@ -322,7 +336,8 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
             const D4 absP = simd::abs(p);
             if (g) {  // odd-even damping, near the interface, edge-stopped
                 const D4 damp = simd::loadF4AsD4(g + o) * (simd::loadF4AsD4(kappaC + o) - now);
-                force = simd::blend<Isa>(simd::lt<Isa>(absP, simd::splatD4(ripple)), force + damp, force);
+                force = simd::blend<Isa>(simd::lt<Isa>(absP, simd::splatD4(ripple)), force + damp,
+                                         force);
             }
             const F4 inc = simd::toFloat((dt * simd::loadF4AsD4(normGrad + o)) * force);
             const F4 q = pf + inc;
@@ -379,8 +394,8 @@ void divergencePlain(const BandRows& band, const InnerBand& inner, const NormalF
     divergenceKernel<simd::Plain>(band, inner, n, invDx, div, b, e);
 }
 void compactPlain(const BandRows& band, const InnerBand& inner, const float* phi,
-                  const NormalField& grad, float limit, float invDx, float* kappa,
-                  std::size_t b, std::size_t e) {
+                  const NormalField& grad, float limit, float invDx, float* kappa, std::size_t b,
+                  std::size_t e) {
     compactKernel<simd::Plain>(band, inner, phi, grad, limit, invDx, kappa, b, e);
 }
 void refitPlain(const RefitArgs& args, std::size_t lo, std::size_t hi, ChangeSums& sums) {
@@ -394,13 +409,13 @@ CURVFLOW_TARGET_AVX2 void normalsAvx2(const BandRows& band, const float* phi, do
                                       const NormalsOut& out, std::size_t b, std::size_t e) {
     normalsKernel<simd::Avx2>(band, phi, invDx, out, b, e);
 }
-CURVFLOW_TARGET_AVX2 void weightsAvx2(const BandRows& band, const InnerBand& inner,
-                                      const float* g, float* w, std::size_t b, std::size_t e) {
+CURVFLOW_TARGET_AVX2 void weightsAvx2(const BandRows& band, const InnerBand& inner, const float* g,
+                                      float* w, std::size_t b, std::size_t e) {
     weightsKernel<simd::Avx2>(band, inner, g, w, b, e);
 }
-CURVFLOW_TARGET_AVX2 void diffuseAvx2(const BandRows& band, const InnerBand& inner,
-                                      const float* w, const NormalField& n, NormalField& out,
-                                      std::size_t b, std::size_t e) {
+CURVFLOW_TARGET_AVX2 void diffuseAvx2(const BandRows& band, const InnerBand& inner, const float* w,
+                                      const NormalField& n, NormalField& out, std::size_t b,
+                                      std::size_t e) {
     diffuseKernel<simd::Avx2>(band, inner, w, n, out, b, e);
 }
 CURVFLOW_TARGET_AVX2 void conductanceAvx2(const BandRows& band, const InnerBand& inner,

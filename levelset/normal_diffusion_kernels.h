@@ -34,26 +34,28 @@ struct NormalField {
         z.resize(n);
     }
     std::size_t size() const { return x.size(); }
-    const float* operator[](int a) const { return a == 0 ? x.data() : a == 1 ? y.data() : z.data(); }
+    const float* operator[](int a) const {
+        return a == 0 ? x.data() : a == 1 ? y.data() : z.data();
+    }
     float* operator[](int a) { return a == 0 ? x.data() : a == 1 ? y.data() : z.data(); }
 };
 
 /// Where the normals kernel writes (fields on the band's rows).
 struct NormalsOut {
-    NormalField* n;      ///< N0 = grad phi / |grad phi| (0 where |grad phi| is 0 or not finite)
-    float* normGrad;     ///< |grad phi| (world units), 0 there too
-    NormalField* grad;   ///< grad phi (index units, as floats); null: not wanted
+    NormalField* n;     ///< N0 = grad phi / |grad phi| (0 where |grad phi| is 0 or not finite)
+    float* normGrad;    ///< |grad phi| (world units), 0 there too
+    NormalField* grad;  ///< grad phi (index units, as floats); null: not wanted
 };
 
 /// The refit's inputs (fields on the band's rows) and where it writes.
 struct RefitArgs {
     const BandRows* band;
     const InnerBand* inner;
-    float* phi;                ///< phi: the new values go there, and into the leaf buffers
+    float* phi;  ///< phi: the new values go there, and into the leaf buffers
     const float *divNow, *divTarget, *normGrad;
-    const float *g, *kappaC;   ///< "aniso": the odd-even damping's terms; null: none
+    const float *g, *kappaC;  ///< "aniso": the odd-even damping's terms; null: none
     double dt, dx;
-    double ripple;             ///< the damping acts where |phi| < ripple (world units)
+    double ripple;  ///< the damping acts where |phi| < ripple (world units)
 };
 
 /// One instantiation of every kernel of the flow. Fields are on the band's rows (BandRows);

@@ -39,7 +39,8 @@ public:
         const float* src = leaf.buffer().data();
         for (int x = 0; x < kDim; ++x) {
             for (int y = 0; y < kDim; ++y) {
-                std::memcpy(mData + index(x, y, 0), src + ((x << 6) | (y << 3)), sizeof(float) * kDim);
+                std::memcpy(mData + index(x, y, 0), src + ((x << 6) | (y << 3)),
+                            sizeof(float) * kDim);
             }
         }
         const openvdb::Coord origin = leaf.origin();
@@ -161,7 +162,9 @@ CURVFLOW_INLINE void curvatureTerms(const float* c, D4 (&d)[3], double halfPiOve
     d[1] = 0.5 * (yp - ym);
     d[2] = 0.5 * (zp - zm);
     // 0.25 (((a - b) - c) + d) over the four diagonal neighbours along strides s and t
-    auto cross = [&](int s, int t) { return 0.25 * (((at(s + t) - at(s - t)) - at(t - s)) + at(-s - t)); };
+    auto cross = [&](int s, int t) {
+        return 0.25 * (((at(s + t) - at(s - t)) - at(t - s)) + at(-s - t));
+    };
     const D4 hxx = (xp - 2.0 * p) + xm, hyy = (yp - 2.0 * p) + ym, hzz = (zp - 2.0 * p) + zm;
     const D4 hxy = cross(X, Y), hxz = cross(X, 1), hyz = cross(Y, 1);
     const D4 g2 = (d[0] * d[0] + d[1] * d[1]) + d[2] * d[2];
@@ -211,17 +214,21 @@ CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coo
     const D4 zero = {0, 0, 0, 0};
     const D4 gn = t.len * f.invDx;  // |grad phi|, world units
     // x - x is 0 exactly when x is finite
-    const L4 use = simd::laneMask4(lanes) & simd::gt<Isa>(t.g2, zero) & simd::eq<Isa>(gn - gn, zero);
-    const D4 kT2 = simd::blend<Isa>(simd::gt<Isa>(t.t, zero), t.t, zero);  // std::max(0.0, t): NaN gives 0
+    const L4 use =
+        simd::laneMask4(lanes) & simd::gt<Isa>(t.g2, zero) & simd::eq<Isa>(gn - gn, zero);
+    // std::max(0.0, t): NaN gives 0
+    const D4 kT2 = simd::blend<Isa>(simd::gt<Isa>(t.t, zero), t.t, zero);
     const L4 finite = simd::eq<Isa>(kT2 - kT2, zero);
     if (simd::bitsOfMask(use & ~finite)) sums.finite = false;
     const L4 keep = use & finite;
     D4 xw[3];
     if (f.linear) {  // the row-vector convention of Mat4d::transform
-        const D4 z = {double(ijk.z()), double(ijk.z() + 1), double(ijk.z() + 2), double(ijk.z() + 3)};
+        const D4 z = {double(ijk.z()), double(ijk.z() + 1), double(ijk.z() + 2),
+                      double(ijk.z() + 3)};
         const double x = ijk.x(), y = ijk.y();
         for (int a = 0; a < 3; ++a) {
-            xw[a] = ((x * f.toWorld(0, a) + y * f.toWorld(1, a)) + z * f.toWorld(2, a)) + f.toWorld(3, a);
+            xw[a] = ((x * f.toWorld(0, a) + y * f.toWorld(1, a)) + z * f.toWorld(2, a)) +
+                    f.toWorld(3, a);
         }
     } else {
         for (int l = 0; l < 4; ++l) {
@@ -229,7 +236,8 @@ CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coo
             for (int a = 0; a < 3; ++a) xw[a][l] = w[a];
         }
     }
-    const D4 xdotn = (xw[0] * (d[0] * f.invDx) + xw[1] * (d[1] * f.invDx)) + xw[2] * (d[2] * f.invDx);
+    const D4 xdotn =
+        (xw[0] * (d[0] * f.invDx) + xw[1] * (d[1] * f.invDx)) + xw[2] * (d[2] * f.invDx);
     const D4 wgn = t.w * gn;  // dA = delta |grad phi| dV
     sums.area = sums.area + simd::keep(keep, wgn);
     sums.xdotn = sums.xdotn + simd::keep(keep, t.w * xdotn);

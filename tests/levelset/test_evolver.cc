@@ -67,15 +67,17 @@ TEST(FourthOrderFlow, StableBelowItsBoundDivergesAbove) {
 
 TEST(Run, NaNInputIsReportedAsDivergedNotThrown) {
     auto grid = makeScene("sphere,voxels=24");
-    grid->tree().setValue(grid->cbeginValueOn().getCoord(), std::numeric_limits<float>::quiet_NaN());
+    grid->tree().setValue(grid->cbeginValueOn().getCoord(),
+                          std::numeric_limits<float>::quiet_NaN());
     for (const std::string& m : methodNames()) {
         auto e = makeEvolver(m, grid->deepCopy());
         int calls = 0;
-        const RunResult r = run(*e, StopRules{}, [&](const openvdb::FloatGrid&, const StepStats& s) {
-            ++calls;
-            EXPECT_FALSE(s.finite);
-            return true;
-        });
+        const RunResult r =
+            run(*e, StopRules{}, [&](const openvdb::FloatGrid&, const StepStats& s) {
+                ++calls;
+                EXPECT_FALSE(s.finite);
+                return true;
+            });
         EXPECT_EQ(r.status, RunStatus::Diverged) << m;
         EXPECT_NE(r.reason.find("NaN"), std::string::npos) << r.reason;
         EXPECT_EQ(r.iterations, 0);
@@ -171,16 +173,19 @@ TEST(Evolver, ARunContinuedFromItsGridRepeatsTheUninterruptedRun) {
             p.normalEvery = k;
             auto full = makeEvolver(m, makeScene("torus,voxels=32,noise=0.4,seed=8"), p);
             bool renormalisedLast = false;
-            for (int i = 0; i < at; ++i) renormalisedLast = full->step(full->dt()).renormSeconds > 0.0;
+            for (int i = 0; i < at; ++i)
+                renormalisedLast = full->step(full->dt()).renormSeconds > 0.0;
             EXPECT_EQ(renormalisedLast, at == 6) << m;
             auto resumed = makeEvolver(m, full->grid().deepCopy(), p);
             resumed->resumeAt(full->iteration(), full->time());
             for (int i = 0; i < 4; ++i) {
                 const StepStats a = full->step(full->dt()), b = resumed->step(resumed->dt());
-                EXPECT_EQ(a.energy, b.energy) << m << " iteration " << a.iteration << " resumed at " << at;
+                EXPECT_EQ(a.energy, b.energy)
+                    << m << " iteration " << a.iteration << " resumed at " << at;
                 EXPECT_EQ(a.renormSeconds > 0.0, b.renormSeconds > 0.0) << m;
             }
-            EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u) << m << " resumed at " << at;
+            EXPECT_EQ(differingVoxels(full->grid(), resumed->grid()), 0u)
+                << m << " resumed at " << at;
         }
     }
 }

@@ -56,12 +56,14 @@ template <class BodyT>
 void forEachRenormCase(const std::string& scene, const BodyT& body) {
     for (simd::Isa isa : isas()) {
         const simd::ScopedIsa use(isa);
-        for (RenormScheme scheme : {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
+        for (RenormScheme scheme :
+             {RenormScheme::Hjweno5, RenormScheme::Second, RenormScheme::First}) {
             for (int iterations : {1, 3}) {
                 for (bool threaded : {false, true}) {
                     body(scheme, iterations, threaded,
-                         scene + " " + renormSchemeName(scheme) + " x" + std::to_string(iterations) +
-                             (threaded ? " threaded " : " serial ") + simd::name(isa));
+                         scene + " " + renormSchemeName(scheme) + " x" +
+                             std::to_string(iterations) + (threaded ? " threaded " : " serial ") +
+                             simd::name(isa));
                 }
             }
         }
@@ -248,7 +250,8 @@ TEST(NarrowBand, PlainAndAvx2EikonalStepsGiveTheSameBits) {
             }
             if (rebuild) renormalize(*avx2, 2, true, scheme);
             else renormalizeInPlace(*avx2, 2, true, scheme);
-            const std::string what = std::string(renormSchemeName(scheme)) + (rebuild ? " rebuilt" : " in place");
+            const std::string what =
+                std::string(renormSchemeName(scheme)) + (rebuild ? " rebuilt" : " in place");
             EXPECT_EQ(differingBits(*plain, *avx2), 0u) << what;
             EXPECT_GT(differingVoxels(*plain, *phi), plain->activeVoxelCount() / 2) << what;
         }

@@ -80,7 +80,8 @@ double sphereDeviationVoxels(const openvdb::FloatGrid& phi) {
 /// on the row y = 0.3 between the box edge and the cylinder: mean of (-1)^i (z_i - mean z).
 double topFaceRipple(const openvdb::FloatGrid& phi) {
     auto acc = phi.getConstAccessor();
-    const openvdb::Coord c = openvdb::Coord::round(phi.worldToIndex(openvdb::Vec3d(-0.6, 0.3, 0.55)));
+    const openvdb::Coord c =
+        openvdb::Coord::round(phi.worldToIndex(openvdb::Vec3d(-0.6, 0.3, 0.55)));
     const int n = int(std::lround(0.45 / phi.voxelSize()[0]));  // x in [-0.825, -0.375]
     std::vector<double> z;
     for (int i = -n / 2; i < n - n / 2; ++i) {
@@ -223,7 +224,8 @@ TEST(AnisotropicFlow, DampsTheOddEvenRippleCentralDifferencesCannotSee) {
     auto rippled = [] {
         openvdb::FloatGrid::Ptr g = makeScene("csg,voxels=40");
         const float a = 0.1f * float(g->voxelSize()[0]);
-        for (auto it = g->beginValueOn(); it; ++it) it.setValue(*it + (it.getCoord().x() % 2 ? a : -a));
+        for (auto it = g->beginValueOn(); it; ++it)
+            it.setValue(*it + (it.getCoord().x() % 2 ? a : -a));
         return g;
     };
     const double before = topFaceRipple(*rippled());

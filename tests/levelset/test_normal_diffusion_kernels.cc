@@ -109,13 +109,27 @@ Outputs runKernels(const FlowKernels& k, const Band& band, std::size_t block) {
     const InnerBand& in = band.inner;
     const float invDx = float(1.0 / band.dx), limit = float(1.5 * band.dx);
     const NormalsOut out{&o.n0, o.normGrad.data(), &o.grad};
-    blocks(rows, [&](std::size_t b, std::size_t e) { k.normals(br, band.phi.data(), 1.0 / band.dx, out, b, e); });
-    blocks(entries, [&](std::size_t b, std::size_t e) { k.conductance(br, in, o.n0, 50.f, o.g.data(), b, e); });
-    blocks(entries, [&](std::size_t b, std::size_t e) { k.divergence(br, in, o.n0, invDx, o.div.data(), b, e); });
-    blocks(rows, [&](std::size_t b, std::size_t e) { k.weights(br, in, nullptr, o.weights.data(), b, e); });
-    blocks(rows, [&](std::size_t b, std::size_t e) { k.weights(br, in, o.g.data(), o.weightsG.data(), b, e); });
-    blocks(entries, [&](std::size_t b, std::size_t e) { k.diffuse(br, in, o.weights.data(), o.n0, o.diffused, b, e); });
-    blocks(entries, [&](std::size_t b, std::size_t e) { k.diffuse(br, in, o.weightsG.data(), o.n0, o.diffusedG, b, e); });
+    blocks(rows, [&](std::size_t b, std::size_t e) {
+        k.normals(br, band.phi.data(), 1.0 / band.dx, out, b, e);
+    });
+    blocks(entries, [&](std::size_t b, std::size_t e) {
+        k.conductance(br, in, o.n0, 50.f, o.g.data(), b, e);
+    });
+    blocks(entries, [&](std::size_t b, std::size_t e) {
+        k.divergence(br, in, o.n0, invDx, o.div.data(), b, e);
+    });
+    blocks(rows, [&](std::size_t b, std::size_t e) {
+        k.weights(br, in, nullptr, o.weights.data(), b, e);
+    });
+    blocks(rows, [&](std::size_t b, std::size_t e) {
+        k.weights(br, in, o.g.data(), o.weightsG.data(), b, e);
+    });
+    blocks(entries, [&](std::size_t b, std::size_t e) {
+        k.diffuse(br, in, o.weights.data(), o.n0, o.diffused, b, e);
+    });
+    blocks(entries, [&](std::size_t b, std::size_t e) {
+        k.diffuse(br, in, o.weightsG.data(), o.n0, o.diffusedG, b, e);
+    });
     blocks(entries, [&](std::size_t b, std::size_t e) {
         k.compactCurvature(br, in, band.phi.data(), o.grad, limit, invDx, o.kappa.data(), b, e);
     });
@@ -184,15 +198,30 @@ TEST(NormalDiffusionKernels, RowsHoldTheBandInLeafOrder) {
         }
         for (int k = 4; k < 6; ++k) {
             const std::size_t q = std::size_t(rows.nb[std::size_t(k)][r]);
-            if (q != 0) EXPECT_EQ(band.origin[q], band.origin[r].offsetBy(0, 0, k == 4 ? -8 : 8));
+            if (q != 0) {
+                EXPECT_EQ(band.origin[q], band.origin[r].offsetBy(0, 0, k == 4 ? -8 : 8));
+            }
         }
     }
-    for (std::size_t k = 0; k < rows.edgeRows.size(); ++k) edges += std::size_t(__builtin_popcount(rows.edge[k]));
+    for (std::size_t k = 0; k < rows.edgeRows.size(); ++k)
+        edges += std::size_t(__builtin_popcount(rows.edge[k]));
     EXPECT_EQ(active, band.grid->activeVoxelCount());
     EXPECT_EQ(inner, band.inner.count);
-    std::size_t innerEdge, bandEdge;
-    nearTheEdges(band, innerEdge, bandEdge);
+    // the edge voxels: active, with an inactive face neighbour
+    std::size_t expectedEdges = 0;
+    for (auto it = band.grid->cbeginValueOn(); it; ++it) {
+        bool edge = false;
+        for (int a = 0; a < 3; ++a) {
+            for (int s : {-1, 1}) {
+                openvdb::Coord q = it.getCoord();
+                q[a] += s;
+                edge = edge || !acc.isValueOn(q);
+            }
+        }
+        expectedEdges += edge;
+    }
     EXPECT_GT(edges, 0u);
+    EXPECT_EQ(edges, expectedEdges);
     // the list of inner rows, and the inner indices
     std::size_t k = 0;
     for (std::size_t i = 0; i < band.inner.rows.size(); ++i) {
@@ -232,9 +261,11 @@ TEST(NormalDiffusionKernels, NormalsDivergenceAndCompactCurvatureOfASphere) {
                 ++checked;
             }
         }
-        std::printf("[sphere kernels, %s] %zu interface voxels: 1 - N0.x/|x| <= %.2g, "
-                    "| |grad phi| - 1 | <= %.2g, relative error of div N0 <= %.2g, of kappa_c "
-                    "<= %.2g\n", simd::name(isa), checked, worstN, worstGrad, worstDiv, worstCompact);
+        std::printf(
+            "[sphere kernels, %s] %zu interface voxels: 1 - N0.x/|x| <= %.2g, "
+            "| |grad phi| - 1 | <= %.2g, relative error of div N0 <= %.2g, of kappa_c "
+            "<= %.2g\n",
+            simd::name(isa), checked, worstN, worstGrad, worstDiv, worstCompact);
         EXPECT_GT(checked, 1000u);
         EXPECT_LT(worstN, 1e-6);
         EXPECT_LT(worstGrad, 0.002);
@@ -260,7 +291,8 @@ TEST(NormalDiffusionKernels, ConstantNormalsHaveConductanceOneAndNoDivergence) {
     n.resize(n8);
     for (std::size_t r = 0; r < band.rows.rows(); ++r) {
         for (int z = 0; z < 8; ++z) {
-            for (int a = 0; a < 3; ++a) n[a][8 * r + std::size_t(z)] = band.isActive(r, z) ? c[a] : 0.f;
+            for (int a = 0; a < 3; ++a)
+                n[a][8 * r + std::size_t(z)] = band.isActive(r, z) ? c[a] : 0.f;
         }
     }
     const std::size_t entries = band.inner.rows.size();
@@ -299,12 +331,17 @@ TEST(NormalDiffusionKernels, PlainAndAvx2GiveTheSameBits) {
         const Band band(scene("csg,voxels=32,noise=0.5,seed=3", steepness, variant == 2 ? 2 : 4));
         std::size_t innerEdge, bandEdge;
         nearTheEdges(band, innerEdge, bandEdge);
-        if (variant == 1) EXPECT_GT(innerEdge, 100u);
-        if (variant == 2) EXPECT_GT(bandEdge, 100u);
+        if (variant == 1) {
+            EXPECT_GT(innerEdge, 100u);
+        }
+        if (variant == 2) {
+            EXPECT_GT(bandEdge, 100u);
+        }
         const Outputs p = runKernels(flowKernels(simd::Isa::Scalar), band, band.rows.rows());
         for (std::size_t block : {band.rows.rows(), std::size_t(5)}) {
             const Outputs a = runKernels(flowKernels(simd::Isa::Avx2), band, block);
-            const std::string what = "variant " + std::to_string(variant) + " block " + std::to_string(block);
+            const std::string what =
+                "variant " + std::to_string(variant) + " block " + std::to_string(block);
             EXPECT_TRUE(sameBits(p.n0, a.n0)) << what;
             EXPECT_TRUE(sameBits(p.grad, a.grad)) << what;
             EXPECT_TRUE(sameBits(p.normGrad.data(), a.normGrad.data(), band.n8())) << what;
@@ -328,13 +365,20 @@ namespace {
 /// over the inner voxels between consecutive `splits`; the sums per range.
 std::vector<ChangeSums> refitOn(const FlowKernels& k, Band& band, const Outputs& o, bool aniso,
                                 const std::vector<std::size_t>& splits) {
-    const RefitArgs args{&band.rows,        &band.inner,        band.phi.data(),
-                         o.div.data(),      o.kappa.data(),     o.normGrad.data(),
-                         aniso ? o.g.data() : nullptr,          aniso ? o.kappa.data() : nullptr,
-                         band.dx * band.dx / 6.0 * 0.9,         band.dx,
+    const RefitArgs args{&band.rows,
+                         &band.inner,
+                         band.phi.data(),
+                         o.div.data(),
+                         o.kappa.data(),
+                         o.normGrad.data(),
+                         aniso ? o.g.data() : nullptr,
+                         aniso ? o.kappa.data() : nullptr,
+                         band.dx * band.dx / 6.0 * 0.9,
+                         band.dx,
                          1.5 * band.dx};
     std::vector<ChangeSums> sums(splits.size() - 1);
-    for (std::size_t j = 0; j + 1 < splits.size(); ++j) k.refit(args, splits[j], splits[j + 1], sums[j]);
+    for (std::size_t j = 0; j + 1 < splits.size(); ++j)
+        k.refit(args, splits[j], splits[j + 1], sums[j]);
     return sums;
 }
 std::vector<std::size_t> blocksOf(std::size_t n, std::size_t block) {
@@ -359,8 +403,10 @@ TEST(NormalDiffusionKernels, RefitPlainAndAvx2AndAnySplitOfTheVoxels) {
     for (auto it = input->cbeginValueOn(); it; ++it) interface += std::abs(*it) < reference.dx;
     for (bool aniso : {false, true}) {
         Band plain(input->deepCopy()), avx2(input->deepCopy()), split(input->deepCopy());
-        const std::vector<ChangeSums> sp = refitOn(flowKernels(simd::Isa::Scalar), plain, o, aniso, blocksOf(n, kBlock));
-        const std::vector<ChangeSums> sa = refitOn(flowKernels(simd::cpuBest()), avx2, o, aniso, blocksOf(n, kBlock));
+        const std::vector<ChangeSums> sp =
+            refitOn(flowKernels(simd::Isa::Scalar), plain, o, aniso, blocksOf(n, kBlock));
+        const std::vector<ChangeSums> sa =
+            refitOn(flowKernels(simd::cpuBest()), avx2, o, aniso, blocksOf(n, kBlock));
         ASSERT_EQ(sp.size(), sa.size());
         ChangeSums total;
         for (std::size_t j = 0; j < sp.size(); ++j) {
@@ -388,7 +434,8 @@ TEST(NormalDiffusionKernels, RefitPlainAndAvx2AndAnySplitOfTheVoxels) {
         EXPECT_GT(moved, n / 2);
         EXPECT_EQ(strays, 0u);
         // odd splits: 1, 2047, a third, inside rows
-        const std::vector<ChangeSums> ss = refitOn(flowKernels(simd::active()), split, o, aniso, {0, 1, 2047, n / 3, n / 3 + 3, n});
+        const std::vector<ChangeSums> ss = refitOn(flowKernels(simd::active()), split, o, aniso,
+                                                   {0, 1, 2047, n / 3, n / 3 + 3, n});
         ChangeSums splitTotal;
         for (const ChangeSums& s : ss) {
             splitTotal.count += s.count;
