@@ -101,7 +101,17 @@ CURVFLOW_INLINE void normalsKernel(const BandRows& band, const float* phi, doubl
         }
         for (unsigned h = 0; h < 8; h += 4) {  // in doubles, four lanes at a time
             const std::size_t o = 8 * r + h;
-            const L4 in = simd::laneMask4((unsigned(active[r]) >> h) & 0xfu);
+            const unsigned bitsIn = (unsigned(active[r]) >> h) & 0xfu;
+            if (bitsIn == 0) {  // no voxel: zeros (and no square root, no division)
+                const F4 zero = {0.f, 0.f, 0.f, 0.f};
+                for (int a = 0; a < 3; ++a) simd::store(n[a] + o, zero);
+                simd::store(out.normGrad + o, zero);
+                if (out.grad) {
+                    for (int a = 0; a < 3; ++a) simd::store(grad[a] + o, zero);
+                }
+                continue;
+            }
+            const L4 in = simd::laneMask4(bitsIn);
             D4 g[3];
             for (int a = 0; a < 3; ++a) {
                 const F4 p = h ? simd::high4(plus[a]) : simd::low4(plus[a]);
@@ -308,8 +318,9 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
     float* const phi = f.phi;
     const float *const divNow = f.divNow, *const divTarget = f.divTarget,
                        *const normGrad = f.normGrad, *const g = f.g, *const kappaC = f.kappaC;
-    const double dt = f.dt, dx = f.dx, ripple = f.ripple;
-    const double maxFloat = std::numeric_limits<float>::max();
+    const D4 dt = {f.dt, f.dt, f.dt, f.dt}, dx = {f.dx, f.dx, f.dx, f.dx},
+             ripple = {f.ripple, f.ripple, f.ripple, f.ripple},
+             maxFloat = simd::splatD4(std::numeric_limits<float>::max());
     const std::size_t entries = inner.rows.size();
     D4 maxAbs = simd::splatD4(sums.maxAbs);
     L4 bad = {0, 0, 0, 0}, used = {0, 0, 0, 0};
@@ -336,7 +347,7 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
             const D4 absP = simd::abs(p);
             if (g) {  // odd-even damping, near the interface, edge-stopped
                 const D4 damp = simd::loadF4AsD4(g + o) * (simd::loadF4AsD4(kappaC + o) - now);
-                force = simd::blend<Isa>(simd::lt<Isa>(absP, simd::splatD4(ripple)), force + damp,
+                force = simd::blend<Isa>(simd::lt<Isa>(absP, ripple), force + damp,
                                          force);
             }
             const F4 inc = simd::toFloat((dt * simd::loadF4AsD4(normGrad + o)) * force);
@@ -354,9 +365,9 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
                 simd::store(leaf, v);
             }
             const L4 in = simd::laneMask4(bits);
-            const L4 isFinite = simd::le<Isa>(simd::abs(simd::asD4(q)), simd::splatD4(maxFloat));
+            const L4 isFinite = simd::le<Isa>(simd::abs(simd::asD4(q)), maxFloat);
             bad = bad | (in & ~isFinite);
-            const L4 use = in & isFinite & simd::lt<Isa>(absP, simd::splatD4(dx));
+            const L4 use = in & isFinite & simd::lt<Isa>(absP, dx);
             const D4 dv = simd::keep(use, simd::asD4(inc) / dx);
             maxAbs = simd::max<Isa>(maxAbs, simd::abs(dv));
             // voxel by voxel in inner order (a voxel not counted adds +0, which changes no sum)

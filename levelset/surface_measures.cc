@@ -195,15 +195,16 @@ struct Frame {
     const openvdb::math::Transform* xform;
 };
 
-/// Per-lane partial sums of one leaf: added up lane by lane at the leaf's end.
+/// Per-lane partial sums of one leaf: added up lane by lane at the leaf's end. `bad`: set
+/// in the lanes that met a voxel with an infinite kT^2.
 struct Sums4 {
     D4 area = {0, 0, 0, 0}, xdotn = {0, 0, 0, 0}, energy = {0, 0, 0, 0}, kappa = {0, 0, 0, 0};
-    bool finite = true;
+    L4 bad = {0, 0, 0, 0};
 };
 
 /// The terms of the four voxels (ijk.x, ijk.y, ijk.z .. ijk.z + 3), whose value is at `c` in a
 /// PaddedLeaf, added to `sums` in the lanes set in `lanes` that have |grad phi| > 0 and
-/// finite (a lane with an infinite kT^2 clears sums.finite instead). No branch per voxel:
+/// finite (a lane with an infinite kT^2 is marked in sums.bad instead). No branch per voxel:
 /// the lanes left out add an exact +0.
 template <class Isa>
 CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coord& ijk,
@@ -219,7 +220,7 @@ CURVFLOW_INLINE void addTerms(const float* c, unsigned lanes, const openvdb::Coo
     // std::max(0.0, t): NaN gives 0
     const D4 kT2 = simd::blend<Isa>(simd::gt<Isa>(t.t, zero), t.t, zero);
     const L4 finite = simd::eq<Isa>(kT2 - kT2, zero);
-    if (simd::bitsOfMask(use & ~finite)) sums.finite = false;
+    sums.bad = sums.bad | (use & ~finite);
     const L4 keep = use & finite;
     D4 xw[3];
     if (f.linear) {  // the row-vector convention of Mat4d::transform
@@ -270,11 +271,18 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         const unsigned active =
             unsigned(mask.template getWord<std::uint64_t>(row >> 3) >> (8 * (row & 7))) & 0xffu;
         if (active == 0) continue;
-        // per z: |p| finite, |p| < dx, |p| < eps (false for NaN: ordered comparisons)
+        // per z: |p| finite, |p| < dx, |p| < eps (false for NaN: ordered comparisons), as the
+        // bits z, 8 + z and 16 + z of one word (one reduction across the lanes, not three)
         const F8 p = simd::abs(simd::loadF8(data + 8 * row));
-        const unsigned finite = simd::bitsOfMask(simd::le<Isa>(p, maxFloat));
-        const unsigned inside = simd::bitsOfMask(simd::lt<Isa>(p, dxBound));
-        const unsigned near = simd::bitsOfMask(simd::lt<Isa>(p, epsBound)) & active;
+        const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
+        const I8 packed = (simd::le<Isa>(p, maxFloat) & bit) | (simd::lt<Isa>(p, dxBound) & (bit << 8)) |
+                          (simd::lt<Isa>(p, epsBound) & (bit << 16));
+        simd::I4 half = simd::low4i(packed) | simd::high4i(packed);
+        half = half | __builtin_shufflevector(half, half, 2, 3, 0, 1);
+        half = half | __builtin_shufflevector(half, half, 1, 0, 3, 2);
+        const unsigned word = unsigned(half[0]);
+        const unsigned finite = word & 0xffu, inside = (word >> 8) & 0xffu;
+        const unsigned near = (word >> 16) & active;
         s.band += std::size_t(popcount64(active));
         s.interface += std::size_t(popcount64(inside & active));
         if ((finite & active) != active) s.finite = false;
@@ -296,7 +304,7 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         s.energy += lanes.energy[l];
         s.kappa += lanes.kappa[l];
     }
-    s.finite = s.finite && lanes.finite;
+    s.finite = s.finite && (lanes.bad[0] | lanes.bad[1] | lanes.bad[2] | lanes.bad[3]) == 0;
 }
 
 using LeafFn = void (*)(Accessor&, const openvdb::FloatTree::LeafNodeType&, const Frame&,

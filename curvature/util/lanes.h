@@ -178,9 +178,11 @@ CURVFLOW_INLINE F8 shiftInLast(F8 v, float x) {
     return __builtin_shufflevector(v, xs, 1, 2, 3, 4, 5, 6, 7, 8);
 }
 
-/// The low and the high four lanes of an F8; an I8 from two I4.
+/// The low and the high four lanes of an F8 or an I8; an I8 from two I4.
 CURVFLOW_INLINE F4 low4(F8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
 CURVFLOW_INLINE F4 high4(F8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
+CURVFLOW_INLINE I4 low4i(I8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
+CURVFLOW_INLINE I4 high4i(I8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
 CURVFLOW_INLINE I8 join(I4 lo, I4 hi) { return __builtin_shufflevector(lo, hi, 0, 1, 2, 3, 4, 5, 6, 7); }
 
 /// toDouble(F4) and widen(I4) built lane by lane, which GCC 12 compiles to one conversion
