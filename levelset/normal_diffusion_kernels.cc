@@ -340,7 +340,14 @@ CURVFLOW_INLINE void refitKernel(const RefitArgs& f, std::size_t lo, std::size_t
             const unsigned bits = (lanes >> h) & 0xfu;
             if (bits == 0) continue;
             const std::size_t o = 8 * r + h;
-            const F4 pf = simd::loadF4(phi + o);
+            F4 pf = {0.f, 0.f, 0.f, 0.f};
+            if (shared) {  // (the other lanes may be written by another block meanwhile)
+                for (unsigned rest = bits; rest; rest &= rest - 1) {
+                    pf[__builtin_ctz(rest)] = phi[o + unsigned(__builtin_ctz(rest))];
+                }
+            } else {
+                pf = simd::loadF4(phi + o);
+            }
             const D4 p = simd::asD4(pf);
             const D4 now = simd::loadF4AsD4(divNow + o);
             D4 force = now - simd::loadF4AsD4(divTarget + o);
