@@ -88,7 +88,9 @@ struct EvolverParams {
     /// false: every loop runs serially (results are identical either way).
     bool threaded = true;
     // Which instruction set the vector kernels use is not a parameter: every kernel follows
-    // simd::active() (curvature/util/simd.h), and results are identical either way.
+    // simd::active() (curvature/util/simd.h), read once per step (per advance() of "iso" and
+    // "aniso", per call of the renormalisation and the surface measures); results are
+    // identical either way.
 };
 
 /// @brief What one iteration did and what the surface is now. Iteration 0 describes the

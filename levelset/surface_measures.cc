@@ -275,7 +275,8 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         // bits z, 8 + z and 16 + z of one word (one reduction across the lanes, not three)
         const F8 p = simd::abs(simd::loadF8(data + 8 * row));
         const I8 bit = {1, 2, 4, 8, 16, 32, 64, 128};
-        const I8 packed = (simd::le<Isa>(p, maxFloat) & bit) | (simd::lt<Isa>(p, dxBound) & (bit << 8)) |
+        const I8 packed = (simd::le<Isa>(p, maxFloat) & bit) |
+                          (simd::lt<Isa>(p, dxBound) & (bit << 8)) |
                           (simd::lt<Isa>(p, epsBound) & (bit << 16));
         simd::I4 half = simd::low4i(packed) | simd::high4i(packed);
         half = half | __builtin_shufflevector(half, half, 2, 3, 0, 1);

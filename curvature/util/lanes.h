@@ -183,7 +183,9 @@ CURVFLOW_INLINE F4 low4(F8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3)
 CURVFLOW_INLINE F4 high4(F8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
 CURVFLOW_INLINE I4 low4i(I8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
 CURVFLOW_INLINE I4 high4i(I8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
-CURVFLOW_INLINE I8 join(I4 lo, I4 hi) { return __builtin_shufflevector(lo, hi, 0, 1, 2, 3, 4, 5, 6, 7); }
+CURVFLOW_INLINE I8 join(I4 lo, I4 hi) {
+    return __builtin_shufflevector(lo, hi, 0, 1, 2, 3, 4, 5, 6, 7);
+}
 
 /// toDouble(F4) and widen(I4) built lane by lane, which GCC 12 compiles to one conversion
 /// (the vector conversions become two halves and an insert).
@@ -220,11 +222,16 @@ CURVFLOW_INLINE L4 compare(D4 a, D4 b) {
 }
 }  // namespace lanes
 /// a < b, a <= b, a > b, a >= b, a == b for F8 and D4 lanes.
-template <class Isa, class V> CURVFLOW_INLINE auto lt(V a, V b) { return lanes::compare<Isa, lanes::Lt>(a, b); }
-template <class Isa, class V> CURVFLOW_INLINE auto le(V a, V b) { return lanes::compare<Isa, lanes::Le>(a, b); }
-template <class Isa, class V> CURVFLOW_INLINE auto gt(V a, V b) { return lanes::compare<Isa, lanes::Gt>(a, b); }
-template <class Isa, class V> CURVFLOW_INLINE auto ge(V a, V b) { return lanes::compare<Isa, lanes::Ge>(a, b); }
-template <class Isa, class V> CURVFLOW_INLINE auto eq(V a, V b) { return lanes::compare<Isa, lanes::Eq>(a, b); }
+template <class Isa, class V>
+CURVFLOW_INLINE auto lt(V a, V b) { return lanes::compare<Isa, lanes::Lt>(a, b); }
+template <class Isa, class V>
+CURVFLOW_INLINE auto le(V a, V b) { return lanes::compare<Isa, lanes::Le>(a, b); }
+template <class Isa, class V>
+CURVFLOW_INLINE auto gt(V a, V b) { return lanes::compare<Isa, lanes::Gt>(a, b); }
+template <class Isa, class V>
+CURVFLOW_INLINE auto ge(V a, V b) { return lanes::compare<Isa, lanes::Ge>(a, b); }
+template <class Isa, class V>
+CURVFLOW_INLINE auto eq(V a, V b) { return lanes::compare<Isa, lanes::Eq>(a, b); }
 
 /// maskOfBits8 / maskOfBits4 computed by a vector-scalar AND and a comparison (GCC 12 builds
 /// splatI8's `I8{} + x`, and a returned initialiser, from eight inserts), the eight lanes by
