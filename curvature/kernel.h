@@ -35,7 +35,7 @@ public:
     /// optionally differentiated with ":d1" / ":d2" ("bspline3:d2"; refused for a kernel that
     /// is discontinuous, whose table derivative would miss the jumps), a Teem name (bspln3,
     /// ctmrd, c4hexicdd, ...), or a raw table ("poly:S,deg,derivOrder:c0 c1 ..."). Numbers
-    /// may be fractions ("bc:1/3,1/3"). See docs/readme/kernels.md.
+    /// may be fractions ("bc:1/3,1/3"). See docs/curvature.md.
     /// @throw ConfigError naming the spec and the known names
     static Kernel1D fromSpec(std::string_view spec);
     /// @brief fromSpec(k.spec()) == k.

@@ -100,8 +100,8 @@ private:
 /// stay 0. Plain data: no allocation.
 struct MeasureValues {
     /// All components 0 (the value of every measure not computed). Zeroed with Eigen's
-    /// unrolled vector stores: a plain `v{}` becomes a `rep stos`, whose start-up cost was
-    /// 6 % of a curvature probe (perf, bench probe).
+    /// unrolled vector stores: a plain `v{}` becomes a `rep stos`, whose start-up latency is
+    /// long next to the arithmetic of one probe.
     MeasureValues() {
         Eigen::Map<Eigen::Matrix<double, kMeasureComponents, 1>>(v.data()).setZero();
     }

@@ -66,9 +66,9 @@ bool alreadyCoherent(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
     if (2 * same >= pairs) return true;
     // A raster order (sorted by cell, z then y then x, or x then y then z) sweeps the volume
     // slab by slab: a footprint's data was fetched by the rows just before it, as long as a
-    // slab of 8 planes of the sweep fits in cache. Measured on a cell-sorted list of 200 000
-    // points in 161^3 (docs/benchmarks.md): 206 ns per probe kept in order against 260 ns in
-    // Morton order (the sort, and the random point reads and row writes it brings).
+    // slab of 8 planes of the sweep fits in cache. Such a list is kept as given: sorting it
+    // into Morton order would buy no locality and cost the sort, and the random point reads
+    // and row writes it brings (docs/benchmarks.md).
     constexpr double kSlabBytes = 4.0 * (1 << 20);
     auto slab = [&](int u, int v) {
         return 8.0 * sizeof(float) * double(hi[u] - lo[u] + 1) * double(hi[v] - lo[v] + 1);
@@ -106,7 +106,7 @@ LocalityOrder localityOrder(const Eigen::Matrix3d& J, const Eigen::Vector3d& off
     };
     // The box of the cells, from every 16th point: the key only needs an origin and a width,
     // and a point outside them is clamped in (its place in the order is then approximate,
-    // which costs locality, never correctness). A full pass would cost ~7 ns per point.
+    // which costs locality, never correctness), a sixteenth of the reads of a full pass.
     constexpr std::size_t kStride = 16;
     std::vector<Box> boxes(nChunks);
     forChunks([&](std::size_t ci, std::size_t b, std::size_t e) {

@@ -505,7 +505,7 @@ TransferFunction TransferFunction::fromJson(const std::string& text) {
         }
     } catch (const json::exception& e) {
         throw ConfigError(std::string("transfer JSON: ") + e.what() +
-                          " [hint: see docs/readme/render.md for the format]");
+                          " [hint: see docs/render.md for the format]");
     }
     return tf;
 }

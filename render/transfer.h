@@ -125,7 +125,7 @@ public:
     static TransferFunction preset(std::string_view name, double scale,
                                    double thicknessVoxels = 1.0);
     static std::vector<std::string> presetNames();
-    /// @brief Parse the JSON format of docs/readme/render.md. @throw ConfigError, IoError
+    /// @brief Parse the JSON format of docs/render.md. @throw ConfigError, IoError
     static TransferFunction fromJson(const std::string& text);
     static TransferFunction fromJsonFile(const std::filesystem::path& path);
     /// @brief The equivalent JSON (tables written out), for metadata and manifests.

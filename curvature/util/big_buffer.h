@@ -4,11 +4,11 @@
 /// (the madvise mode, Debian's default): BigBuffer (uninitialised scratch of trivially
 /// copyable values) and BigVector (a std::vector with that allocation).
 ///
-/// Why: a fresh multi-megabyte allocation is paid for page by page on first touch, and in a
-/// virtual machine one 4 KiB page fault can cost 10 us or more (measured on the 2-core VM this
-/// project runs on: 12 us, against 0.26 us per 4 KiB when the pages are 2 MiB). A batch of 200 000
-/// probes that sorts its points for locality needs ~3 MB of scratch: 4 KiB pages would add
-/// ~50 ns per point. std::vector also zero-fills; this does not.
+/// Why: a fresh multi-megabyte allocation is paid for page by page on first touch, and a
+/// page fault (dearer still in a virtual machine) costs far more than the page it maps: a
+/// 2 MiB page takes one fault where 4 KiB pages take 512. A batch of 200 000 probes that sorts
+/// its points for locality needs ~3 MB of scratch, several hundred faults in 4 KiB pages.
+/// std::vector also zero-fills; this does not.
 #pragma once
 
 #include <cstddef>

@@ -134,8 +134,8 @@ struct Claim {
 };
 }  // namespace
 
-// The documented properties of the named kernels (README, Kernels and filter sets), as computed
-// from their tables. Möller's notation: d-D, C^M, k-EF.
+// The documented properties of the named kernels (docs/curvature.md, kernels and filter
+// sets), as computed from their tables. Möller's notation: d-D, C^M, k-EF.
 TEST(KernelProperties, DocumentedNamedKernels) {
     const std::map<std::string, Claim> claims = {
         {"tent", {0, 0, 2, 2, true}},
