@@ -7,8 +7,8 @@
 #include <cmath>
 #include <cstring>
 
-#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
+#include "curvature/util/lanes.h"
 
 namespace curvflow::curvature {
 
@@ -185,17 +185,10 @@ void putSym(double* p, const Eigen::Matrix3d& M) {
 }
 void putVec(double* p, const Eigen::Vector3d& v) { p[0] = v[0]; p[1] = v[1]; p[2] = v[2]; }
 
-// V4 values are passed only between functions of this file, always inlined into their one
-// caller, so no ABI between differently compiled functions is involved. (GCC reports -Wpsabi
-// at the end of the translation unit, so it is silenced for the rest of the file.)
-#pragma GCC diagnostic ignored "-Wpsabi"
-/// Four doubles in one vector (GCC/Clang vector extension: + - * / act lane by lane).
-typedef double V4 __attribute__((vector_size(32)));
+/// Four doubles in one vector (curvature/util/lanes.h: + - * / act lane by lane).
+using V4 = simd::D4;
 inline double sqrtOf(double x) { return std::sqrt(x); }
-__attribute__((always_inline)) inline V4 sqrtOf(V4 x) {
-    const V4 r = {std::sqrt(x[0]), std::sqrt(x[1]), std::sqrt(x[2]), std::sqrt(x[3])};
-    return r;
-}
+CURVFLOW_INLINE V4 sqrtOf(V4 x) { return simd::sqrt(x); }
 
 template <class T>
 struct Core {
@@ -206,9 +199,10 @@ constexpr int kSym[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
 /// The curvature arithmetic of evaluate(), one definition for one sample (T = double) and for
 /// four side by side (T = V4, lane by lane), so that the scalar and the batched paths give
 /// the same bits: every step is a correctly rounded IEEE multiply, add, divide or square
-/// root in one fixed order, and this file is compiled with -ffp-contract=off (no fused
-/// multiply-adds in one path and not the other). Symmetric matrices are stored xx, xy, xz,
-/// yy, yz, zz.
+/// root in one fixed order, and this file is compiled with -ffp-contract=off (CMakeLists.txt,
+/// curvflow_exact_fp: no fused multiply-adds in one path and not the other). The four-lane
+/// core is a lane kernel, instantiated plainly and for AVX2 (curvatureCore4). Symmetric
+/// matrices are stored xx, xy, xz, yy, yz, zz.
 ///
 /// It is written with the unnormalised g and 1/|g|^2, so the two square roots (|g| and the
 /// curvature discriminant) are not chained: the evaluation is latency-bound, and this
@@ -217,7 +211,7 @@ constexpr int kSym[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
 /// Flow and Total: whether to compute out.flow and out.F2 (a square root and ~15 operations,
 /// and ~14); the other outputs do not depend on them.
 template <class T, bool Flow = true, bool Total = true>
-__attribute__((always_inline)) inline void curvatureCore(const T (&g)[3], const T (&h)[6],
+CURVFLOW_INLINE void curvatureCore(const T (&g)[3], const T (&h)[6],
                                                          double s, Core<T>& out) {
     const T g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
     const T gm = sqrtOf(g2);
@@ -272,21 +266,20 @@ template <bool Flow, bool Total>
 void curvatureCore4Plain(const V4 (&g)[3], const V4 (&h)[6], double s, Core<V4>& out) {
     curvatureCore<V4, Flow, Total>(g, h, s, out);
 }
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#if CURVFLOW_X86
 template <bool Flow, bool Total>
-__attribute__((target("avx2"))) void curvatureCore4Avx2(const V4 (&g)[3], const V4 (&h)[6],
-                                                        double s, Core<V4>& out) {
+CURVFLOW_TARGET_AVX2 void curvatureCore4Avx2(const V4 (&g)[3], const V4 (&h)[6], double s,
+                                             Core<V4>& out) {
     curvatureCore<V4, Flow, Total>(g, h, s, out);
 }
 #endif
 /// The four-lane core with only the optional outputs `set` asks (the flowline, the total
-/// curvature), on AVX2 where the CPU has it.
+/// curvature), in the instantiation simd::active() names (read per call).
 void curvatureCore4(const MeasureSet& set, const V4 (&g)[3], const V4 (&h)[6], double s,
                     Core<V4>& out) {
     const int variant = (set.contains(Measure::Flowline) ? 1 : 0) | (set.contains(Measure::Total) ? 2 : 0);
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-    static const bool avx2 = cpuHasAvx2Fma();
-    if (avx2) {
+#if CURVFLOW_X86
+    if (simd::avx2()) {
         switch (variant) {
             case 0: curvatureCore4Avx2<false, false>(g, h, s, out); return;
             case 1: curvatureCore4Avx2<true, false>(g, h, s, out); return;
