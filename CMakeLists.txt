@@ -67,7 +67,7 @@ function(curvflow_exact_fp)
     COMPILE_OPTIONS "-fno-math-errno;-ffp-contract=off"
     COMPILE_DEFINITIONS "CURVFLOW_EXACT_FP=1")
 endfunction()
-curvflow_exact_fp(curvature/measure.cc levelset/surface_measures.cc levelset/narrow_band.cc
+curvflow_exact_fp(curvature/measure.cc curvature/probe.cc curvature/probe_fetch.cc levelset/surface_measures.cc levelset/narrow_band.cc
   levelset/normal_diffusion_flow.cc)
 
 # A module still without sources compiles one empty file, so the target graph stays whole.

@@ -1,40 +1,35 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file curvature/probe.cc
-/// @brief Separable convolution probe (paper Sec. 4): per-axis weights, an S^3 neighbourhood
-/// fetched from the leaf buffers once per cell, contractions, chain rule to world.
+/// @brief The probe's maths (curvature/probe.h): locate, weights, contraction, chain rule;
+/// the footprint fetch is curvature/probe_fetch.cc.
 ///
-/// Two contractions, chosen per probe object: portable scalar loops (z -> y -> x: the z-row
-/// dot products first), and, where the CPU has AVX2 and FMA (checked once at run time; the
-/// build stays portable), x -> y -> z over z-rows held as 4-double vectors, which needs no
-/// horizontal sum until the last 10 dot products. They agree to round-off.
+/// The weights, the contraction and the four-point locate are lane kernels written once
+/// (curvature/util/lanes.h) and instantiated plainly and for AVX2. This file is compiled with
+/// -ffp-contract=off (CMakeLists.txt, curvflow_exact_fp): the only fused multiply-adds are
+/// the explicit simd::fma calls, which the plain instantiation computes with std::fma, so the
+/// two instantiations round alike and give the same bits.
 ///
-/// Multiply-adds per probe (S = support, D = kernel degree), the arithmetic limit quoted in
-/// docs/benchmarks.md:
+/// The contraction runs x -> y -> z over z-rows held as 4-double lanes: the x and y weights
+/// are broadcast, so every step is a vertical multiply-add, and only the last dot products
+/// along z reduce across a lane. Multiply-adds per probe (S = support, D = kernel degree):
 ///   weights: 3 axes x (value + d1 + d2 as needed) x S x D       (Horner)
 ///   Need::Value:    S^3 + S^2 + S
 ///   Need::Gradient: 2 S^3 + 3 S^2 + 4 S
 ///   Need::Hessian:  3 S^3 + 6 S^2 + 10 S
 /// For S = 4 (cubic, D = 3): Hessian 328 + weights 108 = 436 multiply-adds; then 3 + 27 more
 /// for the chain rule g = J^T g_i (when the map is not a pure scale), H = J^T H_i J.
+/// Rows of S = 2 are two doubles, too short for a lane: there both instantiations contract
+/// z -> y -> x in scalars, without fused operations.
 #include "curvature/probe.h"
 
 #include <Eigen/LU>
 
 #include <algorithm>
-#include <array>
 #include <cmath>
-#include <cstdlib>
-#include <type_traits>
+#include <cstring>
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#define CF_PROBE_X86 1
-#include <immintrin.h>
-#else
-#define CF_PROBE_X86 0
-#endif
-
-#include "curvature/util/cpu.h"
 #include "curvature/util/error.h"
+#include "curvature/util/lanes.h"
 #include "curvature/util/math.h"
 
 namespace curvflow::curvature {
@@ -57,7 +52,265 @@ void affineOf(const openvdb::FloatGrid& grid, Eigen::Matrix3d& A, Eigen::Vector3
              "': singular index-to-world map");
 }
 
+using probe_detail::rowLength;
+
+/// Beyond any grid: points farther out are not probed (and floor() cannot overflow an int).
+constexpr double kFar = 1e9;
+
+// Derivative slots of a contraction: index-space f and its first and second partials.
+enum : int { kF = 0, kFx, kFy, kFz, kFxx, kFxy, kFxz, kFyy, kFyz, kFzz, kDerivCount };
+
+/// Horner over the KR weights of one kernel at t, unfused (the padding columns give 0).
+template <int KR>
+CURVFLOW_INLINE void hornerRow(const double (*c)[KR], int degree, double t, double* w) {
+    for (int j = 0; j < KR; ++j) w[j] = c[degree][j];
+    for (int i = degree - 1; i >= 0; --i) {
+        for (int j = 0; j < KR; ++j) w[j] = w[j] * t + c[i][j];
+    }
+}
+
+// ---- lane kernels ----
+
+/// x in every lane, exactly: -0.0 stays -0.0 (the sign of a zero offset or weight is kept
+/// as the scalar arithmetic keeps it).
+CURVFLOW_INLINE simd::D4 broadcast(double x) { return simd::D4{x, x, x, x}; }
+
+/// The KR weights of one kernel at the three axes' offsets t[0..2]: w[a][j] = sum_i c[i][j]
+/// t_a^i by Horner, in lanes with one fused multiply-add per step (the three axes
+/// interleaved, independent chains); S = 2 rows by hornerRow.
+template <class Isa, int KR>
+CURVFLOW_INLINE void weightsKernel(const double (*c)[KR], int degree, const double (&t)[3],
+                                   double (*w)[KR]) {
+    using namespace simd;
+    if constexpr (KR % 4 != 0) {
+        for (int a = 0; a < 3; ++a) hornerRow<KR>(c, degree, t[a], w[a]);
+    } else {
+        constexpr int NV = KR / 4;
+        D4 acc[3][NV];
+        const D4 tv[3] = {broadcast(t[0]), broadcast(t[1]), broadcast(t[2])};
+        for (int a = 0; a < 3; ++a) {
+            for (int v = 0; v < NV; ++v) acc[a][v] = loadD4(c[degree] + 4 * v);
+        }
+        for (int i = degree - 1; i >= 0; --i) {
+            for (int v = 0; v < NV; ++v) {
+                const D4 ci = loadD4(c[i] + 4 * v);
+                for (int a = 0; a < 3; ++a) acc[a][v] = fma(acc[a][v], tv[a], ci);
+            }
+        }
+        for (int a = 0; a < 3; ++a) {
+            for (int v = 0; v < NV; ++v) store(w[a] + 4 * v, acc[a][v]);
+        }
+    }
+}
+
+/// [x0 + x1, y0 + y1, x2 + x3, y2 + y3]: the pairs a horizontal add (vhaddpd) sums.
+CURVFLOW_INLINE simd::D4 pairSums(simd::D4 x, simd::D4 y) {
+    return __builtin_shufflevector(x, y, 0, 4, 2, 6) + __builtin_shufflevector(x, y, 1, 5, 3, 7);
+}
+
+/// [sum a, sum b, sum c, sum d], each as (x0 + x1) + (x2 + x3).
+CURVFLOW_INLINE simd::D4 sum4(simd::D4 a, simd::D4 b, simd::D4 c, simd::D4 d) {
+    const simd::D4 ab = pairSums(a, b), cd = pairSums(c, d);
+    return __builtin_shufflevector(ab, cd, 0, 1, 4, 5) + __builtin_shufflevector(ab, cd, 2, 3, 6, 7);
+}
+
+/// sum_v t[v] * wz[4 v .. 4 v + 4), lane by lane: the NV lanes of a z-row folded into one.
+template <int NV>
+CURVFLOW_INLINE simd::D4 fold(const simd::D4* t, const double* wz) {
+    simd::D4 p = t[0] * simd::loadD4(wz);
+    for (int v = 1; v < NV; ++v) p = simd::fma(t[v], simd::loadD4(wz + 4 * v), p);
+    return p;
+}
+
+/// The S = 2 contraction: z, then y, then x, in scalars, each sum from 0 in index order.
+/// Derivative (kx, ky, kz) of slot m is kOrders[m].
+template <int S, int ORDER>
+CURVFLOW_INLINE void contractRows(const double* cube, const double (&w)[3][3][S], double* d) {
+    constexpr int kOrders[kDerivCount][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1},
+                                             {2, 0, 0}, {1, 1, 0}, {1, 0, 1}, {0, 2, 0},
+                                             {0, 1, 1}, {0, 0, 2}};
+    constexpr int kSlots = ORDER == 0 ? 1 : ORDER == 1 ? 4 : kDerivCount;
+    // z: the z-row dot products per z-order; y: the lines (ky, kz) each slot needs
+    double zDot[ORDER + 1][S][S];
+    for (int kz = 0; kz <= ORDER; ++kz) {
+        for (int x = 0; x < S; ++x) {
+            for (int y = 0; y < S; ++y) {
+                const double* c = cube + (x * S + y) * S;
+                double s = 0.0;
+                for (int z = 0; z < S; ++z) s += w[kz][2][z] * c[z];
+                zDot[kz][x][y] = s;
+            }
+        }
+    }
+    for (int m = 0; m < kSlots; ++m) {
+        const int kx = kOrders[m][0], ky = kOrders[m][1], kz = kOrders[m][2];
+        double f = 0.0;
+        for (int x = 0; x < S; ++x) {
+            double line = 0.0;
+            for (int y = 0; y < S; ++y) line += w[ky][1][y] * zDot[kz][x][y];
+            f += w[kx][0][x] * line;
+        }
+        d[m] = f;
+    }
+}
+
+/// The contraction x -> y -> z of `cube` (S x S z-rows of KR doubles) for derivatives up to
+/// ORDER: contract's d.
+template <class Isa, int S, int ORDER>
+CURVFLOW_INLINE void contractKernel(const double* cube, const double (&w)[3][3][rowLength(S)],
+                                    double* d) {
+    using namespace simd;
+    constexpr int KR = rowLength(S);
+    if constexpr (KR % 4 != 0) {
+        contractRows<S, ORDER>(cube, w, d);
+    } else {
+        constexpr int NV = KR / 4;
+        const D4 zero = {};
+        D4 t00[NV], t10[NV], t20[NV], t01[NV], t11[NV], t02[NV];  // t_yz: y- and z-orders
+        for (int v = 0; v < NV; ++v) t00[v] = t10[v] = t20[v] = t01[v] = t11[v] = t02[v] = zero;
+        for (int y = 0; y < S; ++y) {
+            D4 a0[NV], a1[NV], a2[NV];  // x-contracted z-rows of this y, per x-order
+            for (int v = 0; v < NV; ++v) a0[v] = a1[v] = a2[v] = zero;
+            for (int x = 0; x < S; ++x) {
+                const double* row = cube + (x * S + y) * KR;
+                const D4 b0 = broadcast(w[0][0][x]);  // orders above ORDER: not computed
+                const D4 b1 = ORDER >= 1 ? broadcast(w[1][0][x]) : zero;
+                const D4 b2 = ORDER >= 2 ? broadcast(w[2][0][x]) : zero;
+                for (int v = 0; v < NV; ++v) {
+                    const D4 c = loadD4(row + 4 * v);
+                    a0[v] = fma(b0, c, a0[v]);
+                    if constexpr (ORDER >= 1) a1[v] = fma(b1, c, a1[v]);
+                    if constexpr (ORDER >= 2) a2[v] = fma(b2, c, a2[v]);
+                }
+            }
+            const D4 y0 = broadcast(w[0][1][y]);
+            const D4 y1 = ORDER >= 1 ? broadcast(w[1][1][y]) : zero;
+            const D4 y2 = ORDER >= 2 ? broadcast(w[2][1][y]) : zero;
+            for (int v = 0; v < NV; ++v) {
+                t00[v] = fma(y0, a0[v], t00[v]);
+                if constexpr (ORDER >= 1) {
+                    t10[v] = fma(y0, a1[v], t10[v]);
+                    t01[v] = fma(y1, a0[v], t01[v]);
+                }
+                if constexpr (ORDER >= 2) {
+                    t20[v] = fma(y0, a2[v], t20[v]);
+                    t11[v] = fma(y1, a1[v], t11[v]);
+                    t02[v] = fma(y2, a0[v], t02[v]);
+                }
+            }
+        }
+        // z: lane-wise products with the z-weights, then four horizontal sums at a time
+        const double* wz0 = w[0][2];
+        const double* wz1 = w[1][2];
+        const double* wz2 = w[2][2];
+        alignas(32) double r[12];
+        if constexpr (ORDER == 0) {
+            store(r, sum4(fold<NV>(t00, wz0), zero, zero, zero));
+            d[kF] = r[0];
+        } else if constexpr (ORDER == 1) {
+            store(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0),
+                          fold<NV>(t00, wz1)));
+            d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
+        } else {
+            store(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0),
+                          fold<NV>(t00, wz1)));
+            store(r + 4, sum4(fold<NV>(t20, wz0), fold<NV>(t11, wz0), fold<NV>(t10, wz1),
+                              fold<NV>(t02, wz0)));
+            store(r + 8, sum4(fold<NV>(t01, wz1), fold<NV>(t00, wz2), zero, zero));
+            d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
+            d[kFxx] = r[4]; d[kFxy] = r[5]; d[kFxz] = r[6]; d[kFyy] = r[7];
+            d[kFyz] = r[8]; d[kFzz] = r[9];
+        }
+    }
+}
+
+/// locate() of four points at once (lanes from `count` on repeat point 0): the index position
+/// J x + offset as ((p0 + p1) + p2) + offset with p_k = J(a, k) x_k, none fused, then floor
+/// and the cell offsets t; lo = floor - lead. That is the order of Eigen's J x (atWorld) in
+/// the portable build for the x and y rows; its z row sums p0 + (p1 + p2), so the two agree
+/// bit for bit where that row has at most two non-zeros (axis-aligned maps, and shears and
+/// rotations within the x-y plane).
+/// @return the placed lanes as bits (finite and within kFar of the origin on every axis)
+template <class Isa>
+CURVFLOW_INLINE unsigned locate4Kernel(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                                       const Eigen::Vector3d* const* x, int count, int lead,
+                                       double (&t)[3][4], int (&lo)[3][4]) {
+    using namespace simd;
+    const Eigen::Vector3d* p[4];
+    for (int l = 0; l < 4; ++l) p[l] = x[l < count ? l : 0];
+    D4 X[3];
+    for (int k = 0; k < 3; ++k) X[k] = D4{(*p[0])[k], (*p[1])[k], (*p[2])[k], (*p[3])[k]};
+    L4 inside = ~L4{};
+    for (int a = 0; a < 3; ++a) {
+        D4 xi = broadcast(J(a, 0)) * X[0];
+        xi = xi + broadcast(J(a, 1)) * X[1];
+        xi = xi + broadcast(J(a, 2)) * X[2];
+        xi = xi + broadcast(offset[a]);
+        const L4 in = abs(xi) < broadcast(kFar);
+        inside &= in;
+        // i0 = floor(x) = trunc(x) - (x < trunc(x)), exact, of the lanes in range only (the
+        // others are not placed), as locate()'s floorToInt
+        const D4 x = select(in, xi, D4{});
+        const I4 truncated = truncToInt(x);
+        const I4 i0 = truncated + narrow(x < toDouble(truncated));
+        // t = x - double(i0), as locate() (x = -0 gives t = -0 there too)
+        store(t[a], xi - toDouble(i0));
+        const I4 first = i0 - (I4{} + lead);
+        std::memcpy(lo[a], &first, sizeof first);
+    }
+    return bitsOfMask(inside);
+}
+
+// ---- the kernels' two instantiations ----
+
+template <int KR, class Table>
+void weightsPlain(const Table (&tables)[3], int maxOrder, const double (&t)[3],
+                  double (&w)[3][3][KR]) {
+    for (int o = 0; o <= maxOrder; ++o) {
+        weightsKernel<simd::Plain, KR>(tables[o].c, tables[o].degree, t, w[o]);
+    }
+}
+template <int S>
+void contractPlain(const double* cube, const double (&w)[3][3][rowLength(S)], int order,
+                   double* d) {
+    switch (order) {
+        case 0: contractKernel<simd::Plain, S, 0>(cube, w, d); return;
+        case 1: contractKernel<simd::Plain, S, 1>(cube, w, d); return;
+        default: contractKernel<simd::Plain, S, 2>(cube, w, d); return;
+    }
+}
+unsigned locate4Plain(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                      const Eigen::Vector3d* const* x, int count, int lead, double (&t)[3][4],
+                      int (&lo)[3][4]) {
+    return locate4Kernel<simd::Plain>(J, offset, x, count, lead, t, lo);
+}
+#if CURVFLOW_X86
+template <int KR, class Table>
+CURVFLOW_TARGET_AVX2 void weightsAvx2(const Table (&tables)[3], int maxOrder,
+                                      const double (&t)[3], double (&w)[3][3][KR]) {
+    for (int o = 0; o <= maxOrder; ++o) {
+        weightsKernel<simd::Avx2, KR>(tables[o].c, tables[o].degree, t, w[o]);
+    }
+}
+template <int S>
+CURVFLOW_TARGET_AVX2 void contractAvx2(const double* cube, const double (&w)[3][3][rowLength(S)],
+                                       int order, double* d) {
+    switch (order) {
+        case 0: contractKernel<simd::Avx2, S, 0>(cube, w, d); return;
+        case 1: contractKernel<simd::Avx2, S, 1>(cube, w, d); return;
+        default: contractKernel<simd::Avx2, S, 2>(cube, w, d); return;
+    }
+}
+CURVFLOW_TARGET_AVX2 unsigned locate4Avx2(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
+                                          const Eigen::Vector3d* const* x, int count, int lead,
+                                          double (&t)[3][4], int (&lo)[3][4]) {
+    return locate4Kernel<simd::Avx2>(J, offset, x, count, lead, t, lo);
+}
+#endif
+
 }  // namespace
+
+// ---- set-up ----
 
 template <int S>
 void ProbeT<S>::setTable(WeightTable& table, const Kernel1D& k) {
@@ -97,7 +350,7 @@ double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
     double l = 0.0;
     double w[kRow];
     for (int k = 0; k <= kN; ++k) {
-        weights(table, static_cast<double>(k) / kN, w);
+        hornerRow<kRow>(table.c, table.degree, static_cast<double>(k) / kN, w);
         double sum = 0.0;
         for (int j = 0; j < S; ++j) sum += std::abs(w[j]);
         l = std::max(l, sum);
@@ -106,23 +359,9 @@ double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
     return l * l * l;
 }
 
-/// Horner over all kRow weights at once (the padding columns evaluate to 0).
-template <int S>
-inline void ProbeT<S>::weights(const WeightTable& table, double t, double* w) {
-    for (int j = 0; j < kRow; ++j) w[j] = table.c[table.degree][j];
-    for (int i = table.degree - 1; i >= 0; --i) {
-        for (int j = 0; j < kRow; ++j) w[j] = w[j] * t + table.c[i][j];
-    }
-}
-
-template <int S>
-bool ProbeT<S>::cpuHasAvx2Fma() {
-    return curvflow::cpuHasAvx2Fma();
-}
-
 template <int S>
 ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
-    : mGrid(&grid), mFilters(filters), mAccessor(grid.getConstAccessor()) {
+    : mGrid(&grid), mFilters(filters), mAvx2(simd::avx2()), mFetch(grid, simd::active()) {
     CF_CHECK(ConfigError, filters.support() <= S, "filter set '", filters.spec(), "' has support ",
              filters.support(), ", more than the probe's ", S);
     setTable(mTable[0], filters.value);
@@ -135,657 +374,19 @@ ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
     mIndexOffset = -(mJ * t);
     mJDiagonal = mJ(0, 1) == 0.0 && mJ(0, 2) == 0.0 && mJ(1, 0) == 0.0 && mJ(1, 2) == 0.0 &&
                  mJ(2, 0) == 0.0 && mJ(2, 1) == 0.0;
-    for (auto& cube : mCubes) {
-        for (double& c : cube) c = 0.0;  // the z-padding stays 0 for good
-    }
-}
-
-LeafTable::LeafTable(const openvdb::FloatGrid& grid) : mGrid(&grid) {
-    using LeafT = openvdb::FloatTree::LeafNodeType;
-    static_assert(LeafT::LOG2DIM == 3, "LeafTable assumes 8^3 leaves");
-    const openvdb::FloatTree& tree = grid.tree();
-    const std::size_t leaves = tree.leafCount();
-    if (leaves == 0) return;
-    openvdb::Coord lo(std::numeric_limits<int>::max()), hi(std::numeric_limits<int>::min());
-    for (auto it = tree.cbeginLeaf(); it; ++it) {
-        lo.minComponent(it->origin());
-        hi.maxComponent(it->origin());
-    }
-    std::size_t cells = 1;
-    for (int a = 0; a < 3; ++a) {
-        // the cells the leaves span, and one more: the empty layer past the last leaf
-        // (LeafTable::strideX())
-        const std::int64_t n = ((std::int64_t(hi[a]) - lo[a]) >> 3) + 2;
-        if (n > std::int64_t(kMaxCells)) return;
-        mDim[a] = unsigned(n);
-        cells *= std::size_t(n);
-        if (cells > kMaxCells) break;
-    }
-    if (cells > kMaxCells || cells > kMinFill * leaves) {
-        mDim[0] = mDim[1] = mDim[2] = 0;
-        return;
-    }
-    mLo = lo;
-    mEntries.resize(cells);
-    using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
-    for (auto it = tree.cbeginLeaf(); it; ++it) {
-        const MaskT& mask = it->getValueMask();
-        static const std::array<std::uint8_t, 64> kAllOn = [] {
-            std::array<std::uint8_t, 64> a{};
-            a.fill(0xFF);
-            return a;
-        }();
-        Entry e;
-        e.data = it->buffer().data();  // (loads a delayed-loading buffer now, once)
-        e.maskBytes = kAllOn.data();
-        if (!mask.isOn()) {
-            // the mask's words as bytes: byte (8 x + y) holds the z-bits of leaf row (x, y)
-            e.activeBytes = reinterpret_cast<const std::uint8_t*>(
-                &const_cast<MaskT&>(mask).template getWord<std::uint64_t>(0));
-            e.maskBytes = e.activeBytes;
-        }
-        mEntries[std::size_t(find(it->origin()) - mEntries.data())] = e;
-    }
-    // the neighbour bits: cells of the empty last layer (no leaf) keep 0 and are never read
-    const std::size_t sx = strideX(), sy = strideY();
-    for (unsigned i = 0; i + 1 < mDim[0]; ++i) {
-        for (unsigned j = 0; j + 1 < mDim[1]; ++j) {
-            for (unsigned k = 0; k + 1 < mDim[2]; ++k) {
-                Entry* e = &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
-                if (!e->data) continue;
-                for (unsigned o = 0; o < 8; ++o) {
-                    const Entry& n = e[(o & 1) * sx + ((o >> 1) & 1) * sy + ((o >> 2) & 1)];
-                    if (n.data) e->present |= std::uint8_t(1u << o);
-                    if (n.data && !n.activeBytes) e->dense |= std::uint8_t(1u << o);
-                }
-            }
-        }
-    }
 }
 
 template <int S>
 void ProbeT<S>::setLeafTable(const LeafTable* table) {
     CF_CHECK(ConfigError, table == nullptr || &table->grid() == mGrid,
              "probe: the leaf table is of another grid");
-    mLeafTable = table && !table->empty() ? table : nullptr;
-    for (LeafSlot& slot : mLeafSlots) slot.valid = false;
-    mCachedLo = openvdb::Coord(std::numeric_limits<int>::max());
+    mFetch.setLeafTable(table);
 }
 
-template <int S>
-void ProbeT<S>::fillSlot(LeafSlot& slot, const openvdb::Coord& origin) {
-    using LeafT = openvdb::FloatTree::LeafNodeType;
-    static_assert(LeafT::LOG2DIM == 3, "leafSlot assumes 8^3 leaves");
-    slot.valid = true;
-    slot.origin = origin;
-    if (mLeafTable) {
-        if (const LeafTable::Entry* e = mLeafTable->find(origin); e && e->data) {
-            // a leaf whose voxels are all active reads like an active tile's mask
-            slot.data = e->data;
-            slot.activeBytes = e->activeBytes;
-            slot.dense = e->activeBytes == nullptr;
-            slot.tileActive = 0xFF;
-            return;
-        }
-    }
-    if (const LeafT* leaf = mAccessor.probeConstLeaf(origin)) {
-        using MaskT = openvdb::util::NodeMask<LeafT::LOG2DIM>;
-        const MaskT& mask = leaf->getValueMask();
-        slot.data = leaf->buffer().data();
-        // the mask's words as bytes: byte (8 x + y) holds the z-bits of leaf row (x, y)
-        slot.activeBytes = reinterpret_cast<const std::uint8_t*>(
-            &const_cast<MaskT&>(mask).template getWord<std::uint64_t>(0));
-        slot.dense = mask.isOn();
-    } else {
-        float value = 0.0f;
-        const bool on = mAccessor.probeValue(origin, value);
-        slot.data = nullptr;
-        slot.activeBytes = nullptr;
-        for (float& v : slot.tileRow) v = value;
-        slot.tileActive = on ? 0xFF : 0x00;
-        slot.dense = on;
-    }
-}
-
-template <int S>
-template <int NZ, class CopyRow>
-__attribute__((always_inline)) inline bool ProbeT<S>::fetchRows(
-    const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2], bool checkMasks,
-    CopyRow copyRow) {
-    const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;  // z0 + NZ <= 8
-    constexpr unsigned kBitsA = (1u << NZ) - 1u, kBitsB = (1u << (S - NZ)) - 1u;
-    bool allActive = true;
-    for (int x = 0; x < S; ++x) {
-        const int ix = (bx + x) >> 3, lx = (bx + x) & 7;
-        for (int y = 0; y < S; ++y) {
-            const int iy = (by + y) >> 3, ly = (by + y) & 7;
-            const unsigned row = static_cast<unsigned>((lx << 3) | ly);  // leaf row (lx, ly)
-            double* dst = mCubes[mCubeSlot] + (x * S + y) * kRow;
-            const LeafSlot& a = *slots[ix][iy][0];
-            const float* ra = a.data ? a.data + (row << 3) : a.tileRow;
-            if constexpr (NZ < S) {
-                const LeafSlot& b = *slots[ix][iy][1];
-                copyRow(dst, ra, b.data ? b.data + (row << 3) : b.tileRow, z0);
-                if (checkMasks) {
-                    const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
-                    const unsigned mb = b.activeBytes ? b.activeBytes[row] : b.tileActive;
-                    allActive &= ((ma >> z0) & kBitsA) == kBitsA && (mb & kBitsB) == kBitsB;
-                }
-            } else {
-                copyRow(dst, ra, ra, z0);
-                if (checkMasks) {
-                    const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
-                    allActive &= ((ma >> z0) & kBitsA) == kBitsA;
-                }
-            }
-        }
-    }
-    return allActive;
-}
-
-#if CF_PROBE_X86
-template <int S>
-template <int NZ>
-__attribute__((target("avx2"), flatten)) bool ProbeT<S>::fetchRowsAvx2(
-    const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2], bool checkMasks) {
-    static_assert(kRow == 4 || kRow == 8, "AVX2 rows are 4 or 8 doubles");
-    // A z-row of a leaf (or a tile's row) holds 8 floats, so every load below stays in it.
-    // Lanes at or beyond S come out 0 (the cube's z-padding).
-    auto copyRow = [](double* dst, const float* ra, const float* rb, int z0)
-                       __attribute__((target("avx2"))) {
-        if constexpr (kRow == 4) {
-            __m128 v;
-            if constexpr (NZ == S) {
-                v = _mm_loadu_ps(ra + z0);  // z0 + 4 <= 8
-            } else {  // z0 = 8 - NZ: ra[z0, 8) to lanes [0, NZ), rb[0, 4 - NZ) to [NZ, 4)
-                v = _mm_or_ps(
-                    _mm_castsi128_ps(_mm_srli_si128(_mm_castps_si128(_mm_loadu_ps(ra + 4)),
-                                                    4 * (4 - NZ))),
-                    _mm_castsi128_ps(_mm_slli_si128(_mm_castps_si128(_mm_loadu_ps(rb)), 4 * NZ)));
-            }
-            _mm256_store_pd(dst, _mm256_cvtps_pd(v));
-        } else {
-            const __m256i inS = _mm256_cmpgt_epi32(_mm256_set1_epi32(S),
-                                                   _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-            __m256 v;
-            if constexpr (NZ == S) {
-                v = _mm256_maskload_ps(ra + z0, inS);  // lanes [0, S): z0 + S <= 8
-            } else {  // z0 = 8 - NZ: lane l < NZ takes ra[z0 + l], lane l >= NZ rb[l - NZ]
-                constexpr int z = 8 - NZ;
-                const __m256i fromA = _mm256_setr_epi32(z & 7, (z + 1) & 7, (z + 2) & 7,
-                                                        (z + 3) & 7, (z + 4) & 7, (z + 5) & 7,
-                                                        (z + 6) & 7, (z + 7) & 7);
-                const __m256i fromB = _mm256_setr_epi32(-NZ & 7, (1 - NZ) & 7, (2 - NZ) & 7,
-                                                        (3 - NZ) & 7, (4 - NZ) & 7, (5 - NZ) & 7,
-                                                        (6 - NZ) & 7, (7 - NZ) & 7);
-                const __m256 inA = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
-                    _mm256_set1_epi32(NZ), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
-                v = _mm256_blendv_ps(_mm256_permutevar8x32_ps(_mm256_loadu_ps(rb), fromB),
-                                     _mm256_permutevar8x32_ps(_mm256_loadu_ps(ra), fromA), inA);
-                v = _mm256_and_ps(v, _mm256_castsi256_ps(inS));
-            }
-            _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
-            _mm256_store_pd(dst + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
-        }
-    };
-    return fetchRows<NZ>(lo, slots, checkMasks, copyRow);
-}
-#endif
-
-#if CF_PROBE_X86
-namespace {
-/// The S x S z-rows of a footprint whose first leaf is e0 (the leaf at +x is e0 + sx, at +y
-/// e0 + sy, at +z e0 + 1; sx or sy 0 along an axis the footprint does not cross), as doubles
-/// into cube ([x][y][z], rows of KR doubles, lanes at or beyond S set to 0); @return the
-/// active bits of the rows, ANDed (bit z: voxel z of every row is active). CrossZ: the rows
-/// run into the next leaf along z (for a raster-sorted list the same from one probe to the
-/// next, so the branch predicts well); without it a 4-wide row is a single load.
-template <int S, int KR, bool Dense, bool CrossZ>
-__attribute__((target("avx2"))) unsigned copyTableRows(double* cube, const LeafTable::Entry* e0,
-                                                       std::size_t sx, std::size_t sy, int bx,
-                                                       int by, int z0) {
-    // Row (x, y): source lanes j >= z0 of the first leaf's z-run and j < z0 of the next
-    // leaf's, then lane l <- source lane (z0 + l) & 7.
-    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m256i perm = _mm256_and_si256(_mm256_add_epi32(lane, _mm256_set1_epi32(z0)),
-                                          _mm256_set1_epi32(7));
-    const __m256 fromA = _mm256_castsi256_ps(_mm256_cmpgt_epi32(lane, _mm256_set1_epi32(z0 - 1)));
-    const __m256 inS = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(S), lane));
-    unsigned active = ~0u;
-    for (int x = 0; x < S; ++x) {
-        const int lx = (bx + x) & 7;
-        const LeafTable::Entry* ex = e0 + std::size_t((bx + x) >> 3) * sx;
-        for (int y = 0; y < S; ++y) {
-            const int ly = (by + y) & 7;
-            const LeafTable::Entry& ea = ex[std::size_t((by + y) >> 3) * sy];
-            const unsigned row = unsigned((lx << 3) | ly);
-            double* dst = cube + (x * S + y) * KR;
-            if constexpr (KR == 4 && !CrossZ) {
-                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm_loadu_ps(ea.data + (row << 3) + z0)));
-                if constexpr (!Dense) {
-                    active &= unsigned(ea.maskBytes[row]) >> z0;
-                }
-                continue;
-            }
-            const LeafTable::Entry& eb = (&ea)[CrossZ ? 1 : 0];
-            const __m256 a = _mm256_loadu_ps(ea.data + (row << 3));
-            const __m256 b = _mm256_loadu_ps(eb.data + (row << 3));
-            __m256 v = _mm256_permutevar8x32_ps(_mm256_blendv_ps(b, a, fromA), perm);
-            if constexpr (KR == 4) {
-                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
-            } else {
-                v = _mm256_and_ps(v, inS);
-                _mm256_store_pd(dst, _mm256_cvtps_pd(_mm256_castps256_ps128(v)));
-                _mm256_store_pd(dst + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(v, 1)));
-            }
-            if constexpr (!Dense) {
-                active &= (unsigned(ea.maskBytes[row]) >> z0) |
-                          (unsigned(eb.maskBytes[row]) << (8 - z0));
-            }
-        }
-    }
-    (void)inS;
-    return active;
-}
-}  // namespace
-#endif
-
-template <int S>
-bool ProbeT<S>::fetchFromTable(const openvdb::Coord& lo) {
-#if CF_PROBE_X86
-    if constexpr (kRow % 4 == 0) {
-        const LeafTable::Entry* e0 = mLeafTable->find(lo & ~7);
-        if (!e0) return false;
-        const int bx = lo[0] & 7, by = lo[1] & 7, z0 = lo[2] & 7;
-        const bool cx = bx + S > 8, cy = by + S > 8, cz = z0 + S > 8;  // crosses into the next leaf
-        // the offsets (dx | dy << 1 | dz << 2) of the leaves a footprint crossing `c` reaches
-        static constexpr std::uint8_t kReached[8] = {0x01, 0x03, 0x05, 0x0F,
-                                                     0x11, 0x33, 0x55, 0xFF};
-        const unsigned reached = kReached[unsigned(cx) | unsigned(cy) << 1 | unsigned(cz) << 2];
-        // a tile, the background or a cell past the table: the general path
-        if ((e0->present & reached) != reached) return false;
-        const bool dense = (e0->dense & reached) == reached;
-        // e0 holds a leaf, so it is not in the empty layer past the box's last leaves, and
-        // e0 plus any of these strides is still an entry of the table
-        // (masks, not branches: cx and cy are as good as random from one probe to the next)
-        const std::size_t sx = mLeafTable->strideX() & (std::size_t(0) - std::size_t(cx)),
-                          sy = mLeafTable->strideY() & (std::size_t(0) - std::size_t(cy));
-        constexpr unsigned kFull = (1u << S) - 1u;
-        const unsigned active =
-            cz ? (dense ? copyTableRows<S, kRow, true, true>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0)
-                        : copyTableRows<S, kRow, false, true>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0))
-               : (dense ? copyTableRows<S, kRow, true, false>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0)
-                        : copyTableRows<S, kRow, false, false>(mCubes[mCubeSlot], e0, sx, sy, bx, by, z0));
-        ++mFetches;
-        ++mTableFetches;
-        mCubeAllActive = (active & kFull) == kFull;
-        mCubeRangeValid = false;
-        mCachedLo = lo;
-        return true;
-    }
-#endif
-    (void)lo;
-    return false;
-}
-
-template <int S>
-void ProbeT<S>::fetch(const openvdb::Coord& lo) {
-    using LeafT = openvdb::FloatTree::LeafNodeType;
-    constexpr int kDim = LeafT::DIM;  // 8
-    static_assert(S <= kDim, "footprint wider than a leaf");
-    if (mLeafTable && mVectorized && fetchFromTable(lo)) return;
-    ++mFetches;
-    // The footprint [lo, lo + S)^3 meets at most two leaves along each axis.
-    const openvdb::Coord base = lo & ~(kDim - 1);
-    const int n[3] = {(lo[0] & (kDim - 1)) + S > kDim ? 2 : 1,
-                      (lo[1] & (kDim - 1)) + S > kDim ? 2 : 1,
-                      (lo[2] & (kDim - 1)) + S > kDim ? 2 : 1};
-    const LeafSlot* slots[2][2][2] = {};
-    bool dense = true;
-    for (int ix = 0; ix < n[0]; ++ix) {
-        for (int iy = 0; iy < n[1]; ++iy) {
-            for (int iz = 0; iz < n[2]; ++iz) {
-                const LeafSlot& s = leafSlot(base.offsetBy(kDim * ix, kDim * iy, kDim * iz));
-                slots[ix][iy][iz] = &s;
-                dense &= s.dense;
-            }
-        }
-    }
-    const int nz = std::min(S, kDim - (lo[2] & (kDim - 1)));  // z-run in the first leaf
-    bool allActive = true;
-    // NZ a template argument: fixed-length row copies, one branch per fetch, not per row
-    auto rows = [&](auto nzConstant) {
-        constexpr int NZ = decltype(nzConstant)::value;
-#if CF_PROBE_X86
-        if constexpr (kRow % 4 == 0) {
-            if (mVectorized) return fetchRowsAvx2<NZ>(lo, slots, !dense);
-        }
-#endif
-        return fetchRows<NZ>(lo, slots, !dense, [](double* dst, const float* ra,
-                                                   const float* rb, int z0) {
-            for (int z = 0; z < NZ; ++z) dst[z] = ra[z0 + z];
-            for (int z = 0; z < S - NZ; ++z) dst[NZ + z] = rb[z];
-        });
-    };
-    using std::integral_constant;
-    switch (nz) {
-        case 1: allActive = rows(integral_constant<int, 1>()); break;
-        case 2: allActive = rows(integral_constant<int, (S >= 2 ? 2 : 1)>()); break;
-        case 3: allActive = rows(integral_constant<int, (S >= 3 ? 3 : 1)>()); break;
-        case 4: allActive = rows(integral_constant<int, (S >= 4 ? 4 : 1)>()); break;
-        case 5: allActive = rows(integral_constant<int, (S >= 5 ? 5 : 1)>()); break;
-        case 6: allActive = rows(integral_constant<int, (S >= 6 ? 6 : 1)>()); break;
-        case 7: allActive = rows(integral_constant<int, (S >= 7 ? 7 : 1)>()); break;
-        default: allActive = rows(integral_constant<int, (S >= 8 ? 8 : 1)>()); break;
-    }
-    mCubeAllActive = allActive;
-    mCubeRangeValid = false;
-    mCachedLo = lo;
-}
-
-template <int S>
-bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
-                                std::uint32_t& flags) {
-    constexpr double kFar = 1e9;
-    if (valueAbsWeightSum() <= 0.0 ||
-        !(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
-        return false;
-    }
-    const openvdb::Coord c(static_cast<int>(std::floor(xIndex[0])) - S / 2 + 1,
-                           static_cast<int>(std::floor(xIndex[1])) - S / 2 + 1,
-                           static_cast<int>(std::floor(xIndex[2])) - S / 2 + 1);
-    if (c != mCachedLo) fetch(c);
-    flags = mCubeAllActive ? kProbeOk : kOutsideBand;
-    if (!mCubeRangeValid) {
-        const double* cube = mCubes[mCubeSlot];
-        double m = cube[0], M = cube[0];
-        bool nan = false;
-        for (int r = 0; r < S * S; ++r) {
-            for (int z = 0; z < S; ++z) {  // not the row's zero padding
-                const double v = cube[r * kRow + z];
-                m = std::min(m, v);
-                M = std::max(M, v);
-                nan |= std::isnan(v);
-            }
-        }
-        mCubeMin = m;
-        mCubeMax = M;
-        mCubeHasNaN = nan;
-        mCubeRangeValid = true;
-    }
-    if (mCubeHasNaN) return false;
-    const double mid = 0.5 * (mCubeMin + mCubeMax);
-    const double half = 0.5 * (mCubeMax - mCubeMin) * mValueL1;
-    lo = mid - half;
-    hi = mid + half;
-    return true;
-}
-
-namespace {
-// Derivative slots of a contraction: index-space f and its first and second partials.
-enum : int { kF = 0, kFx, kFy, kFz, kFxx, kFxy, kFxz, kFyy, kFyz, kFzz, kDerivCount };
-}  // namespace
-
-template <int S>
-void ProbeT<S>::contractScalar(const double* cube, const double (&w)[3][3][kRow], int order,
-                               double* d) const {
-    const double* wx0 = w[0][0]; const double* wy0 = w[0][1]; const double* wz0 = w[0][2];
-    if (order == 0) {
-        double zy[S];  // contract z, then y, then x
-        for (int x = 0; x < S; ++x) {
-            double acc = 0.0;
-            for (int y = 0; y < S; ++y) {
-                const double* c = cube + (x * S + y) * kRow;
-                double s = 0.0;
-                for (int z = 0; z < S; ++z) s += wz0[z] * c[z];
-                acc += wy0[y] * s;
-            }
-            zy[x] = acc;
-        }
-        double v = 0.0;
-        for (int x = 0; x < S; ++x) v += wx0[x] * zy[x];
-        d[kF] = v;
-        return;
-    }
-    const double* wx1 = w[1][0]; const double* wy1 = w[1][1]; const double* wz1 = w[1][2];
-    if (order == 1) {
-        // z: Z0, Z1 planes; y: Y0Z0, Y1Z0, Y0Z1 lines; x: f, fx, fy, fz
-        double y0z0[S], y1z0[S], y0z1[S];
-        for (int x = 0; x < S; ++x) {
-            double a00 = 0, a10 = 0, a01 = 0;
-            for (int y = 0; y < S; ++y) {
-                const double* c = cube + (x * S + y) * kRow;
-                double z0 = 0, z1 = 0;
-                for (int z = 0; z < S; ++z) {
-                    z0 += wz0[z] * c[z];
-                    z1 += wz1[z] * c[z];
-                }
-                a00 += wy0[y] * z0;
-                a10 += wy1[y] * z0;
-                a01 += wy0[y] * z1;
-            }
-            y0z0[x] = a00; y1z0[x] = a10; y0z1[x] = a01;
-        }
-        double f = 0, fx = 0, fy = 0, fz = 0;
-        for (int x = 0; x < S; ++x) {
-            f += wx0[x] * y0z0[x];
-            fx += wx1[x] * y0z0[x];
-            fy += wx0[x] * y1z0[x];
-            fz += wx0[x] * y0z1[x];
-        }
-        d[kF] = f; d[kFx] = fx; d[kFy] = fy; d[kFz] = fz;
-        return;
-    }
-    const double* wx2 = w[2][0]; const double* wy2 = w[2][1]; const double* wz2 = w[2][2];
-    double y0z0[S], y1z0[S], y2z0[S], y0z1[S], y1z1[S], y0z2[S];
-    for (int x = 0; x < S; ++x) {
-        double a00 = 0, a10 = 0, a20 = 0, a01 = 0, a11 = 0, a02 = 0;
-        for (int y = 0; y < S; ++y) {
-            const double* c = cube + (x * S + y) * kRow;
-            double z0 = 0, z1 = 0, z2 = 0;
-            for (int z = 0; z < S; ++z) {
-                z0 += wz0[z] * c[z];
-                z1 += wz1[z] * c[z];
-                z2 += wz2[z] * c[z];
-            }
-            a00 += wy0[y] * z0;
-            a10 += wy1[y] * z0;
-            a20 += wy2[y] * z0;
-            a01 += wy0[y] * z1;
-            a11 += wy1[y] * z1;
-            a02 += wy0[y] * z2;
-        }
-        y0z0[x] = a00; y1z0[x] = a10; y2z0[x] = a20;
-        y0z1[x] = a01; y1z1[x] = a11; y0z2[x] = a02;
-    }
-    double f = 0, fx = 0, fy = 0, fz = 0, fxx = 0, fyy = 0, fzz = 0, fxy = 0, fxz = 0, fyz = 0;
-    for (int x = 0; x < S; ++x) {
-        f += wx0[x] * y0z0[x];
-        fx += wx1[x] * y0z0[x];
-        fxx += wx2[x] * y0z0[x];
-        fy += wx0[x] * y1z0[x];
-        fxy += wx1[x] * y1z0[x];
-        fyy += wx0[x] * y2z0[x];
-        fz += wx0[x] * y0z1[x];
-        fxz += wx1[x] * y0z1[x];
-        fyz += wx0[x] * y1z1[x];
-        fzz += wx0[x] * y0z2[x];
-    }
-    d[kF] = f; d[kFx] = fx; d[kFy] = fy; d[kFz] = fz;
-    d[kFxx] = fxx; d[kFxy] = fxy; d[kFxz] = fxz; d[kFyy] = fyy; d[kFyz] = fyz; d[kFzz] = fzz;
-}
-
-#if CF_PROBE_X86
-// The helpers pass __m256d by value; they are always inlined into AVX2 code, so no ABI
-// between differently compiled functions is involved.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wpsabi"
-namespace simd {
-
-#define CF_AVX2 __attribute__((target("avx2,fma"), always_inline)) inline
-
-/// [sum a, sum b, sum c, sum d]
-CF_AVX2 __m256d sum4(__m256d a, __m256d b, __m256d c, __m256d d) {
-    const __m256d ab = _mm256_hadd_pd(a, b);  // a0+a1, b0+b1, a2+a3, b2+b3
-    const __m256d cd = _mm256_hadd_pd(c, d);
-    return _mm256_add_pd(_mm256_permute2f128_pd(ab, cd, 0x20), _mm256_permute2f128_pd(ab, cd, 0x31));
-}
-
-/// sum_v t[v] * wz[4 v .. 4 v + 4), elementwise: the NV vectors of a z-row folded into one
-template <int NV>
-CF_AVX2 __m256d fold(const __m256d* t, const double* wz) {
-    __m256d p = _mm256_mul_pd(t[0], _mm256_load_pd(wz));
-    for (int v = 1; v < NV; ++v) p = _mm256_fmadd_pd(t[v], _mm256_load_pd(wz + 4 * v), p);
-    return p;
-}
-
-/// The KR weights of one kernel at the three axes' offsets t[0..2], by Horner in vectors:
-/// w[a][j] = sum_i c[i][j] t_a^i (the three axes interleaved for instruction-level overlap).
-template <int KR>
-__attribute__((target("avx2,fma"))) void weights3(const double (*c)[KR], int degree,
-                                                  const double* t, double (*w)[KR]) {
-    constexpr int NV = KR / 4;
-    __m256d acc[3][NV];
-    const __m256d tv[3] = {_mm256_set1_pd(t[0]), _mm256_set1_pd(t[1]), _mm256_set1_pd(t[2])};
-    for (int a = 0; a < 3; ++a) {
-        for (int v = 0; v < NV; ++v) acc[a][v] = _mm256_load_pd(c[degree] + 4 * v);
-    }
-    for (int i = degree - 1; i >= 0; --i) {
-        for (int v = 0; v < NV; ++v) {
-            const __m256d ci = _mm256_load_pd(c[i] + 4 * v);
-            for (int a = 0; a < 3; ++a) acc[a][v] = _mm256_fmadd_pd(acc[a][v], tv[a], ci);
-        }
-    }
-    for (int a = 0; a < 3; ++a) {
-        for (int v = 0; v < NV; ++v) _mm256_store_pd(w[a] + 4 * v, acc[a][v]);
-    }
-}
-
-/// Contraction x -> y -> z with the z-rows as NV vectors of 4 doubles: x and y weights are
-/// broadcast, so every step is a vertical FMA; only the 10 final z dot products reduce across
-/// a vector. Multiply-adds in vector instructions for S = 4, Hessian: 48 + 24 + 10.
-template <int S, int KR, int ORDER>
-__attribute__((target("avx2,fma"))) void contract(const double* cube,
-                                                  const double (&w)[3][3][KR], double* d) {
-    constexpr int NV = KR / 4;
-    const __m256d zero = _mm256_setzero_pd();
-    __m256d t00[NV], t10[NV], t20[NV], t01[NV], t11[NV], t02[NV];
-    for (int v = 0; v < NV; ++v) t00[v] = t10[v] = t20[v] = t01[v] = t11[v] = t02[v] = zero;
-    for (int y = 0; y < S; ++y) {
-        __m256d a0[NV], a1[NV], a2[NV];  // x-contracted z-rows of this y
-        for (int v = 0; v < NV; ++v) a0[v] = a1[v] = a2[v] = zero;
-        for (int x = 0; x < S; ++x) {
-            const double* row = cube + (x * S + y) * KR;
-            const __m256d b0 = _mm256_set1_pd(w[0][0][x]);  // orders above ORDER: unset
-            const __m256d b1 = ORDER >= 1 ? _mm256_set1_pd(w[1][0][x]) : zero;
-            const __m256d b2 = ORDER >= 2 ? _mm256_set1_pd(w[2][0][x]) : zero;
-            for (int v = 0; v < NV; ++v) {
-                const __m256d c = _mm256_load_pd(row + 4 * v);
-                a0[v] = _mm256_fmadd_pd(b0, c, a0[v]);
-                if constexpr (ORDER >= 1) a1[v] = _mm256_fmadd_pd(b1, c, a1[v]);
-                if constexpr (ORDER >= 2) a2[v] = _mm256_fmadd_pd(b2, c, a2[v]);
-            }
-        }
-        const __m256d y0 = _mm256_set1_pd(w[0][1][y]);
-        const __m256d y1 = ORDER >= 1 ? _mm256_set1_pd(w[1][1][y]) : zero;
-        const __m256d y2 = ORDER >= 2 ? _mm256_set1_pd(w[2][1][y]) : zero;
-        for (int v = 0; v < NV; ++v) {
-            t00[v] = _mm256_fmadd_pd(y0, a0[v], t00[v]);
-            if constexpr (ORDER >= 1) {
-                t10[v] = _mm256_fmadd_pd(y0, a1[v], t10[v]);
-                t01[v] = _mm256_fmadd_pd(y1, a0[v], t01[v]);
-            }
-            if constexpr (ORDER >= 2) {
-                t20[v] = _mm256_fmadd_pd(y0, a2[v], t20[v]);
-                t11[v] = _mm256_fmadd_pd(y1, a1[v], t11[v]);
-                t02[v] = _mm256_fmadd_pd(y2, a0[v], t02[v]);
-            }
-        }
-    }
-    // z: elementwise products with the z-weights, then 4 horizontal sums at a time
-    const double* wz0 = w[0][2];
-    const double* wz1 = w[1][2];
-    const double* wz2 = w[2][2];
-    alignas(32) double r[12];
-    if constexpr (ORDER == 0) {
-        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), zero, zero, zero));
-        d[kF] = r[0];
-    } else if constexpr (ORDER == 1) {
-        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0), fold<NV>(t00, wz1)));
-        d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
-    } else {
-        _mm256_store_pd(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0), fold<NV>(t00, wz1)));
-        _mm256_store_pd(r + 4, sum4(fold<NV>(t20, wz0), fold<NV>(t11, wz0), fold<NV>(t10, wz1), fold<NV>(t02, wz0)));
-        _mm256_store_pd(r + 8, sum4(fold<NV>(t01, wz1), fold<NV>(t00, wz2), zero, zero));
-        d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
-        d[kFxx] = r[4]; d[kFxy] = r[5]; d[kFxz] = r[6]; d[kFyy] = r[7];
-        d[kFyz] = r[8]; d[kFzz] = r[9];
-    }
-}
-
-/// ProbeT::locate of four points at once (lanes from `count` on repeat point 0): the index
-/// position as Eigen evaluates J x + offset (the products, then the sums in order, no fused
-/// multiply-adds: the same bits), then floor and the cell offsets t; lo = floor - lead.
-/// @return the placed lanes as bits (finite and within 1e9 of the origin on every axis)
-__attribute__((target("avx2"))) inline unsigned locate4(const Eigen::Matrix3d& J,
-                                                        const Eigen::Vector3d& offset,
-                                                        const Eigen::Vector3d* const* x,
-                                                        int count, int lead, double (&t)[3][4],
-                                                        int (&lo)[3][4]) {
-    const Eigen::Vector3d* p[4];
-    for (int l = 0; l < 4; ++l) p[l] = x[l < count ? l : 0];
-    __m256d X[3];
-    for (int k = 0; k < 3; ++k) X[k] = _mm256_setr_pd((*p[0])[k], (*p[1])[k], (*p[2])[k], (*p[3])[k]);
-    const __m256d far = _mm256_set1_pd(1e9);
-    const __m256d magnitude = _mm256_castsi256_pd(_mm256_set1_epi64x(0x7fffffffffffffff));
-    __m256d inside = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-    for (int a = 0; a < 3; ++a) {
-        __m256d xi = _mm256_mul_pd(_mm256_set1_pd(J(a, 0)), X[0]);
-        xi = _mm256_add_pd(xi, _mm256_mul_pd(_mm256_set1_pd(J(a, 1)), X[1]));
-        xi = _mm256_add_pd(xi, _mm256_mul_pd(_mm256_set1_pd(J(a, 2)), X[2]));
-        xi = _mm256_add_pd(xi, _mm256_set1_pd(offset[a]));
-        inside = _mm256_and_pd(inside, _mm256_cmp_pd(_mm256_and_pd(xi, magnitude), far, _CMP_LT_OQ));
-        const __m128i i0 = _mm256_cvttpd_epi32(_mm256_floor_pd(xi));  // exact where inside
-        // t = x - double(i0), as the scalar path (x = -0 gives t = -0 there too)
-        _mm256_store_pd(t[a], _mm256_sub_pd(xi, _mm256_cvtepi32_pd(i0)));
-        _mm_store_si128(reinterpret_cast<__m128i*>(lo[a]), _mm_sub_epi32(i0, _mm_set1_epi32(lead)));
-    }
-    return static_cast<unsigned>(_mm256_movemask_pd(inside));
-}
-
-#undef CF_AVX2
-}  // namespace simd
-#pragma GCC diagnostic pop
-#endif
-
-template <int S>
-void ProbeT<S>::contractAvx2(const double* cube, const double (&w)[3][3][kRow], int order,
-                             double* d) const {
-#if CF_PROBE_X86
-    if constexpr (kRow % 4 == 0) {
-        switch (order) {
-            case 0: simd::contract<S, kRow, 0>(cube, w, d); return;
-            case 1: simd::contract<S, kRow, 1>(cube, w, d); return;
-            default: simd::contract<S, kRow, 2>(cube, w, d); return;
-        }
-    }
-#endif
-    contractScalar(cube, w, order, d);
-}
-
-template <int S>
-void ProbeT<S>::contract(const double* cube, const double (&w)[3][3][kRow], int order,
-                         double* d) const {
-    if (mVectorized) {
-        contractAvx2(cube, w, order, d);
-    } else {
-        contractScalar(cube, w, order, d);
-    }
-}
+// ---- the four steps ----
 
 template <int S>
 bool ProbeT<S>::locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::Coord& lo) {
-    constexpr double kFar = 1e9;  // beyond any grid: avoids int overflow in floor()
     if (!(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
         return false;
     }
@@ -799,37 +400,19 @@ bool ProbeT<S>::locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::C
 }
 
 template <int S>
-void ProbeT<S>::weightsAt(const double (&t)[3], int maxOrder, double (&w)[3][3][kRow]) const {
-    // z-rows padded with zero weights
-#if CF_PROBE_X86
-    if constexpr (kRow % 4 == 0) {
-        if (mVectorized) {
-            for (int o = 0; o <= maxOrder; ++o) simd::weights3<kRow>(mTable[o].c, mTable[o].degree, t, w[o]);
-            return;
-        }
-    }
+void ProbeT<S>::weights(const double (&t)[3], int maxOrder, Weights& w) const {
+#if CURVFLOW_X86
+    if (mAvx2) return weightsAvx2<kRow>(mTable, maxOrder, t, w);
 #endif
-    for (int o = 0; o <= maxOrder; ++o) {
-        for (int a = 0; a < 3; ++a) weights(mTable[o], t[a], w[o][a]);
-    }
+    weightsPlain<kRow>(mTable, maxOrder, t, w);
 }
 
 template <int S>
-bool ProbeT<S>::indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
-                                 std::uint32_t& flags) {
-    double t[3];
-    openvdb::Coord lo;
-    if (!locate(xIndex, t, lo)) {
-        flags = kOutsideBand;
-        return false;
-    }
-    if (lo != mCachedLo) fetch(lo);
-    flags = mCubeAllActive ? kProbeOk : kOutsideBand;
-    alignas(32) double w[3][3][kRow];
-    const int maxOrder = static_cast<int>(need);
-    weightsAt(t, maxOrder, w);
-    contract(mCubes[mCubeSlot], w, maxOrder, d);
-    return true;
+void ProbeT<S>::contract(const double* cube, const Weights& w, int order, double* d) const {
+#if CURVFLOW_X86
+    if (mAvx2) return contractAvx2<S>(cube, w, order, d);
+#endif
+    contractPlain<S>(cube, w, order, d);
 }
 
 template <int S>
@@ -871,6 +454,26 @@ std::uint32_t ProbeT<S>::toWorld(const double* d, Need need, double* g, double* 
     return g2 > mGradientThreshold * mGradientThreshold ? 0u : std::uint32_t(kSmallGradient);
 }
 
+// ---- probes ----
+
+template <int S>
+bool ProbeT<S>::indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
+                                 std::uint32_t& flags) {
+    double t[3];
+    openvdb::Coord lo;
+    if (!locate(xIndex, t, lo)) {
+        flags = kOutsideBand;
+        return false;
+    }
+    mFetch.load(lo);
+    flags = mFetch.allActive() ? kProbeOk : kOutsideBand;
+    alignas(32) Weights w;
+    const int maxOrder = static_cast<int>(need);
+    weights(t, maxOrder, w);
+    contract(mFetch.cube(), w, maxOrder, d);
+    return true;
+}
+
 template <int S>
 Sample ProbeT<S>::atIndex(const Eigen::Vector3d& xIndex, Need need) {
     Sample out;
@@ -899,7 +502,8 @@ void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need n
     // rule), each fetch into a cube slot of its own, so that the core overlaps the points'
     // independent loads and dependency chains instead of finishing one point before the next.
     constexpr int kLanes = SampleBlock::kLanes;
-    static_assert(kLanes <= kCubeSlots, "a block's fetches need a cube slot each");
+    static_assert(kLanes <= probe_detail::FootprintCache<S>::kSlots,
+                  "a block's fetches need a cube slot each");
     count = std::clamp(count, 0, kLanes);  // (locate4 reads point 0 for the unused lanes)
     out.count = count;
     if (count == 0) return;
@@ -909,51 +513,35 @@ void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need n
     bool placed[kLanes];
     alignas(32) double t4[3][kLanes];
     alignas(16) int lo4[3][kLanes];
-    unsigned placedBits = 0;
-#if CF_PROBE_X86
-    if (mVectorized) {
-        placedBits = simd::locate4(mJ, mIndexOffset, xWorld, count, S / 2 - 1, t4, lo4);
+    constexpr int kLead = S / 2 - 1;  // lo = floor(x) - kLead, as locate()
+    unsigned placedBits;
+#if CURVFLOW_X86
+    if (mAvx2) {
+        placedBits = locate4Avx2(mJ, mIndexOffset, xWorld, count, kLead, t4, lo4);
     } else
 #endif
     {
-        for (int l = 0; l < count; ++l) {
-            double t[3];
-            openvdb::Coord lo;
-            if (!locate(mJ * *xWorld[l] + mIndexOffset, t, lo)) continue;
-            placedBits |= 1u << l;
-            for (int a = 0; a < 3; ++a) {
-                t4[a][l] = t[a];
-                lo4[a][l] = lo[a];
-            }
-        }
+        placedBits = locate4Plain(mJ, mIndexOffset, xWorld, count, kLead, t4, lo4);
     }
     for (int l = 0; l < count; ++l) {
         placed[l] = (placedBits >> l) & 1u;
-        const double t[3] = {t4[0][l], t4[1][l], t4[2][l]};
-        const openvdb::Coord lo(lo4[0][l], lo4[1][l], lo4[2][l]);
         if (!placed[l]) {
             out.flags[l] = kOutsideBand;
             continue;
         }
-        if (lo != mCachedLo) {
-            mCubeSlot = (mCubeSlot + 1) % kCubeSlots;
-            fetch(lo);
-        }
-        slot[l] = mCubeSlot;
-        out.flags[l] = mCubeAllActive ? kProbeOk : kOutsideBand;
-        weightsAt(t, maxOrder, w[l]);
+        const double t[3] = {t4[0][l], t4[1][l], t4[2][l]};
+        mFetch.loadAside(openvdb::Coord(lo4[0][l], lo4[1][l], lo4[2][l]));
+        slot[l] = mFetch.slot();
+        out.flags[l] = mFetch.allActive() ? kProbeOk : kOutsideBand;
+        weights(t, maxOrder, w[l]);
     }
     double d[kLanes][kDerivCount];
     for (int l = 0; l < count; ++l) {
-        if (placed[l]) contract(mCubes[slot[l]], w[l], maxOrder, d[l]);
+        if (placed[l]) contract(mFetch.cube(slot[l]), w[l], maxOrder, d[l]);
     }
     for (int l = 0; l < count; ++l) {
         // lanes left unset read as a default Sample (zeros)
-        if (!placed[l]) {
-            out.value[l] = 0.0;
-        } else {
-            out.value[l] = d[l][kF];
-        }
+        out.value[l] = placed[l] ? d[l][kF] : 0.0;
         if (placed[l] && need != Need::Value) {
             out.flags[l] |= toWorld(d[l], need, &out.gradient[0][l], &out.hessian[0][l], kLanes);
         } else {
@@ -963,6 +551,27 @@ void ProbeT<S>::atWorld4(const Eigen::Vector3d* const* xWorld, int count, Need n
             for (auto& c : out.hessian) c[l] = 0.0;
         }
     }
+}
+
+template <int S>
+bool ProbeT<S>::cellValueBounds(const Eigen::Vector3d& xIndex, double& lo, double& hi,
+                                std::uint32_t& flags) {
+    if (valueAbsWeightSum() <= 0.0 ||
+        !(std::abs(xIndex[0]) < kFar && std::abs(xIndex[1]) < kFar && std::abs(xIndex[2]) < kFar)) {
+        return false;
+    }
+    const openvdb::Coord c(static_cast<int>(std::floor(xIndex[0])) - S / 2 + 1,
+                           static_cast<int>(std::floor(xIndex[1])) - S / 2 + 1,
+                           static_cast<int>(std::floor(xIndex[2])) - S / 2 + 1);
+    mFetch.load(c);
+    flags = mFetch.allActive() ? kProbeOk : kOutsideBand;
+    double m, M;
+    if (!mFetch.range(m, M)) return false;  // a NaN in the footprint
+    const double mid = 0.5 * (m + M);
+    const double half = 0.5 * (M - m) * mValueL1;
+    lo = mid - half;
+    hi = mid + half;
+    return true;
 }
 
 Sample SampleBlock::sample(int l) const {

@@ -1,26 +1,37 @@
 // SPDX-License-Identifier: Apache-2.0
 /// @file curvature/probe.h
 /// @brief Continuous value, gradient and Hessian of an openvdb::FloatGrid at any world point,
-/// by separable convolution with a FilterSet (paper Sec. 4).
+/// by separable convolution with a FilterSet (paper Sec. 4; docs/curvature.md).
 ///
-/// Per probe: S weights per axis per derivative order at the fractional offset, then the S^3
-/// neighbourhood is contracted (x -> y -> z with AVX2 + FMA, chosen at run time when the CPU
-/// has them; z -> y -> x otherwise). Derivatives are taken in index space and mapped to
-/// world space with the chain rule on the (affine) index-from-world Jacobian, so anisotropic,
-/// rotated and sheared voxels are handled exactly:
-///   g_w = J^T g_i,  H_w = J^T H_i J,  J = d(index)/d(world).
-/// No allocation, exception or virtual call per probe.
+/// A probe of support S at the world point x_w takes four steps:
+///   locate    x = J x_w + o (index space; J = d(index)/d(world) of the grid's affine map),
+///             i0 = floor(x), t = x - i0 in [0, 1)^3: the footprint is the S^3 voxels
+///             i0 + j, j in [1 - S/2, S/2]^3;
+///   weights   per axis a and derivative order k (the value, d1 and d2 kernels of the filter
+///             set), the S weights w_k,a[j] = k_k(t_a - j), by Horner on the kernel's pieces;
+///   contract  d = sum_xyz w_kx,x[x] w_ky,y[y] w_kz,z[z] f[x][y][z] for each index-space
+///             derivative (kx, ky, kz): f, f_x, f_y, f_z, f_xx, f_xy, f_xz, f_yy, f_yz, f_zz;
+///   toWorld   the chain rule on the affine map: g_w = J^T g_i, H_w = J^T H_i J, exact for
+///             anisotropic, rotated and sheared voxels.
+/// The footprint is fetched from the leaf buffers as doubles once per lattice cell and reused
+/// by every probe in that cell (curvature/probe_fetch.h). No allocation, exception or virtual
+/// call per probe.
+///
+/// The weights and the contraction are lane kernels (curvature/util/lanes.h), instantiated
+/// plainly and for AVX2: a probe reads simd::active() once, when it is constructed, and runs
+/// that instantiation for its lifetime. Both give the same bits.
 #pragma once
 
 #include <openvdb/openvdb.h>
 
 #include <Eigen/Core>
 #include <cstdint>
-#include <limits>
 #include <variant>
-#include <vector>
 
 #include "curvature/kernel.h"
+#include "curvature/leaf_table.h"
+#include "curvature/probe_fetch.h"
+#include "curvature/util/simd.h"
 
 namespace curvflow::curvature {
 
@@ -58,61 +69,6 @@ struct SampleBlock {
     void set(int l, const Sample& s);
 };
 
-/// @brief A grid's leaves in a flat array over their bounding box, so that a probe finds the
-/// leaf holding a voxel by an index computation and one load instead of a tree walk (about a
-/// third of a fetch on dense volumes, where each new cell of a sweep meets new leaves).
-/// Immutable once built: build one per grid and share it among every probe of that grid
-/// (ProbeT::setLeafTable; measureTable does). The grid must outlive it and not change.
-/// No table is kept (empty()) when the box (with its empty layer, strideX()) would have more
-/// than kMaxCells leaf cells, or fewer than one in kMinFill of them hold a leaf (sparse narrow
-/// bands of large scenes): probes then walk the tree as without one.
-class LeafTable {
-public:
-    /// A leaf's buffer and value mask.
-    struct Entry {
-        const float* data = nullptr;  ///< nullptr: no leaf at this cell (tile or background)
-        /// the mask's words as bytes (byte 8 x + y: the z-bits of row x, y); nullptr: every
-        /// voxel of the leaf is active
-        const std::uint8_t* activeBytes = nullptr;
-        /// activeBytes, or 64 bytes of 0xFF where that is nullptr (set wherever data is), so
-        /// that a mask reads without a branch
-        const std::uint8_t* maskBytes = nullptr;
-        /// Bit (dx | dy << 1 | dz << 2), dx, dy, dz in {0, 1}: the cell at that offset from
-        /// this one holds a leaf (present) / a leaf with every voxel active (dense); bit 0 is
-        /// this cell. A footprint's leaves are complete (dense) when the bits of the offsets it
-        /// reaches are all set, a test of one byte instead of one per leaf.
-        std::uint8_t present = 0, dense = 0;
-    };
-    static constexpr std::size_t kMaxCells = std::size_t(1) << 20;  ///< 16 MiB of entries
-    static constexpr std::size_t kMinFill = 64;
-
-    explicit LeafTable(const openvdb::FloatGrid& grid);
-    const openvdb::FloatGrid& grid() const { return *mGrid; }
-    bool empty() const { return mEntries.empty(); }
-    /// @brief The entry of the leaf whose origin is `origin` (leaf-aligned), or nullptr when
-    /// the table has no such cell (outside the box, or no table).
-    const Entry* find(const openvdb::Coord& origin) const {
-        // in 64 bits: a cell below the box wraps to a huge index, and nothing overflows
-        auto cell = [&](int a) {
-            return std::uint64_t(std::int64_t(origin[a]) - std::int64_t(mLo[a])) >> 3;
-        };
-        const std::uint64_t i = cell(0), j = cell(1), k = cell(2);
-        if (i >= mDim[0] || j >= mDim[1] || k >= mDim[2]) return nullptr;
-        return &mEntries[(std::size_t(i) * mDim[1] + j) * mDim[2] + k];
-    }
-    /// @brief Entries per leaf step along x and along y (along z: 1). The box ends with a
-    /// layer of empty cells past its last leaf on each axis, so that the +x, +y and +z
-    /// neighbours of an entry that holds a leaf are entries too (e + strideX() and so on).
-    std::size_t strideX() const { return std::size_t(mDim[1]) * mDim[2]; }
-    std::size_t strideY() const { return mDim[2]; }
-
-private:
-    const openvdb::FloatGrid* mGrid;
-    openvdb::Coord mLo{0};
-    unsigned mDim[3] = {0, 0, 0};
-    std::vector<Entry> mEntries;
-};
-
 /// @brief Probe of fixed support S (template so every loop has a fixed length).
 /// @note Not thread-safe: one per thread (it owns a ValueAccessor, an S^3 cache and the
 /// last leaves it read). The grid must not change while a probe of it is in use.
@@ -135,6 +91,9 @@ public:
     static constexpr int radius() { return S / 2; }
     const openvdb::FloatGrid& grid() const { return *mGrid; }
     const FilterSet& filters() const { return mFilters; }
+    /// @brief The instantiation of the vector kernels this probe runs (simd::active() when
+    /// it was constructed).
+    simd::Isa isa() const { return mAvx2 ? simd::Isa::Avx2 : simd::Isa::Scalar; }
     /// @brief |g| (world) at or below this sets kSmallGradient. Default 1e-9 (world units).
     void setGradientThreshold(double t) { mGradientThreshold = t; }
     double gradientThreshold() const { return mGradientThreshold; }
@@ -159,29 +118,20 @@ public:
         return mValueL1;
     }
     /// @brief Number of S^3 neighbourhood fetches so far (probes in a cached cell fetch none).
-    std::uint64_t fetchCount() const { return mFetches; }
-    /// @brief How many of those read every leaf of the footprint from the leaf table by the
-    /// branch-free AVX2 path (fetchFromTable); the others took the general one.
-    std::uint64_t tableFetchCount() const { return mTableFetches; }
+    std::uint64_t fetchCount() const { return mFetch.fetchCount(); }
+    /// @brief How many of those found every leaf of the footprint in the leaf table; the
+    /// others walked the tree.
+    std::uint64_t tableFetchCount() const { return mFetch.tableFetchCount(); }
     /// @brief Find leaves in `table` (built from this probe's grid; nullptr: walk the tree).
-    /// The samples are the same bit for bit either way, only faster. @throw ConfigError when
-    /// the table is of another grid
+    /// The samples are the same bit for bit either way. @throw ConfigError when the table
+    /// is of another grid
     void setLeafTable(const LeafTable* table);
-    /// @brief Use the AVX2 + FMA contraction (default: when the CPU has both). The two paths
-    /// agree to round-off (a test holds them to 1e-12 relative); off gives the portable
-    /// scalar loops, e.g. for an A/B benchmark. Has no effect where the CPU lacks AVX2.
-    void setVectorized(bool on) { mVectorized = on && cpuHasAvx2Fma(); }
-    bool vectorized() const { return mVectorized; }
-    /// @brief Whether this CPU runs the vectorized contraction (x86-64 with AVX2 and FMA).
-    static bool cpuHasAvx2Fma();
 
     /// Highest polynomial degree a kernel piece may have.
     static constexpr int kMaxDegree = 15;
-    /// Length of a z-row of the cached cube: S rounded up to whole 4-double vectors (S = 2
-    /// stays 2). The padding holds zeros, and so do the z-weights there.
-    static constexpr int kRow = S <= 2 ? S : (S + 3) / 4 * 4;
 
 private:
+    static constexpr int kRow = probe_detail::rowLength(S);
     /// One kernel as S weight polynomials, coefficient-major so Horner runs over all S weights
     /// at once: w[j](t) = sum_i c[i][j] t^i (zero columns pad a kernel narrower than S and the
     /// row up to kRow).
@@ -189,89 +139,40 @@ private:
         int degree = 0;
         alignas(32) double c[kMaxDegree + 1][kRow] = {};
     };
-    static void setTable(WeightTable& table, const Kernel1D& k);
-    static double valueBoundFactor(const WeightTable& table);
-    static void weights(const WeightTable& table, double t, double* w);
-    void fetch(const openvdb::Coord& lo);
-    /// fetch() without branches on the footprint's shape, when the leaf table holds every
-    /// leaf of the footprint (the AVX2 path, kRow a multiple of 4). @return false, having
-    /// fetched nothing, where it does not (a tile, the background, outside the table)
-    bool fetchFromTable(const openvdb::Coord& lo);
-    /// Index-space value and derivatives at xIndex (kDerivCount doubles: f, then the
-    /// gradient, then the Hessian xx, xy, xz, yy, yz, zz, as `need` asks), and the cube's
-    /// flags. @return false, leaving d unset, for a point absurdly far (kOutsideBand)
-    bool indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
-                          std::uint32_t& flags);
-    /// The chain rule to world space: gradient g[0..2] and Hessian h[0..5] (xx, xy, xz, yy,
-    /// yz, zz) at stride `stride` from indexDerivatives' d; @return kSmallGradient or 0.
-    std::uint32_t toWorld(const double* d, Need need, double* g, double* h, int stride) const;
-    /// Where xIndex falls: the footprint's first voxel lo and the offsets t in the cell.
-    /// @return false for a point absurdly far (or not finite)
+    /// The weights of every order and axis: [order][axis][j], rows padded with zeros to kRow.
+    using Weights = double[3][3][kRow];
+
+    // ---- the four steps ----
+    /// Where xIndex falls: the footprint's first voxel lo = floor(x) - (S/2 - 1) and the
+    /// offsets t = x - floor(x) in the cell. @return false for a point absurdly far (or not
+    /// finite)
     static bool locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::Coord& lo);
     /// The per-axis weights w[order][axis][j] at offsets t, orders 0 .. maxOrder.
-    void weightsAt(const double (&t)[3], int maxOrder, double (&w)[3][3][kRow]) const;
-    /// The contraction of `cube` with the weights: indexDerivatives' d.
-    void contract(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
-    void contractScalar(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
-    void contractAvx2(const double* cube, const double (&w)[3][3][kRow], int order, double* d) const;
-    /// The leaf holding a voxel, or the tile/background value there. A leaf's z-run of row
-    /// (lx, ly) starts at data + ((lx << 6) | (ly << 3)), and its active bits are byte
-    /// (lx << 3 | ly) of activeBytes (nullptr: all active); a tile (data nullptr) reads as
-    /// its one row tileRow, with the mask byte tileActive, for every (lx, ly).
-    struct LeafSlot {
-        openvdb::Coord origin;
-        const float* data = nullptr;
-        const std::uint8_t* activeBytes = nullptr;
-        bool dense = false, valid = false;  // dense: every voxel active
-        float tileRow[8] = {};
-        std::uint8_t tileActive = 0;
-    };
-    /// Cached by leaf-index parity: the up to 8 leaves of one footprint never collide.
-    /// `origin` must be leaf-aligned. The hit is inline; a miss calls fillSlot.
-    const LeafSlot& leafSlot(const openvdb::Coord& origin) {
-        const int k = ((origin[0] >> 3) & 1) | (((origin[1] >> 3) & 1) << 1) |
-                      (((origin[2] >> 3) & 1) << 2);
-        LeafSlot& slot = mLeafSlots[k];
-        if (slot.valid && slot.origin == origin) return slot;
-        fillSlot(slot, origin);
-        return slot;
-    }
-    void fillSlot(LeafSlot& slot, const openvdb::Coord& origin);
-    LeafSlot mLeafSlots[8];
-    /// Copy the footprint's S x S z-rows, NZ of each from the first leaf along z and S - NZ
-    /// from the next, each by copyRow(dst, rowA, rowB, z0) (the rows' leaf z-runs and the
-    /// first z in rowA); @return whether every voxel copied is active.
-    template <int NZ, class CopyRow>
-    bool fetchRows(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
-                   bool checkMasks, CopyRow copyRow);
-    /// fetchRows with each row converted to doubles by AVX2 (the same values).
-    template <int NZ>
-    bool fetchRowsAvx2(const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
-                       bool checkMasks);
+    void weights(const double (&t)[3], int maxOrder, Weights& w) const;
+    /// The index-space derivatives d[0 .. kDerivCount) (f, the gradient, then the Hessian xx,
+    /// xy, xz, yy, yz, zz, as far as `order` asks) of `cube` with the weights.
+    void contract(const double* cube, const Weights& w, int order, double* d) const;
+    /// The chain rule to world space: gradient g[0..2] and Hessian h[0..5] (xx, xy, xz, yy,
+    /// yz, zz) at stride `stride` from contract's d; @return kSmallGradient or 0.
+    std::uint32_t toWorld(const double* d, Need need, double* g, double* h, int stride) const;
+
+    /// locate, fetch, weights and contract at one point; the footprint's flags. @return
+    /// false, leaving d unset, for a point absurdly far (kOutsideBand)
+    bool indexDerivatives(const Eigen::Vector3d& xIndex, Need need, double* d,
+                          std::uint32_t& flags);
+    static void setTable(WeightTable& table, const Kernel1D& k);
+    static double valueBoundFactor(const WeightTable& table);
 
     const openvdb::FloatGrid* mGrid = nullptr;
-    const LeafTable* mLeafTable = nullptr;
     FilterSet mFilters;
-    openvdb::FloatGrid::ConstAccessor mAccessor;
+    bool mAvx2 = false;                         // the AVX2 instantiation of the kernels
     WeightTable mTable[3];                      // value, d1, d2
     Eigen::Matrix3d mJ;                         // d(index)/d(world)
     Eigen::Vector3d mIndexOffset;               // index = mJ * world + mIndexOffset
     bool mJDiagonal = false;                    // axis-aligned voxels: the short chain rule
     double mGradientThreshold = 1e-9;
-    std::uint64_t mFetches = 0, mTableFetches = 0;
-    openvdb::Coord mCachedLo{std::numeric_limits<int>::max()};
-    bool mCubeAllActive = true;
-    bool mCubeRangeValid = false;               // mCubeMin/Max describe the cached cube
-    double mCubeMin = 0.0, mCubeMax = 0.0;
-    bool mCubeHasNaN = false;
     double mValueL1 = -1.0;                     // cellValueBounds' L (0: none; < 0: not yet)
-    bool mVectorized = cpuHasAvx2Fma();
-    /// Cached footprints, [x][y][z], z fastest (the leaf buffer's order); mCubeSlot is the one
-    /// fetched last (mCachedLo's). atWorld4 fetches its up to four points' footprints into
-    /// slots of their own before it contracts any, so four slots never overwrite one in use.
-    static constexpr int kCubeSlots = 4;
-    alignas(32) double mCubes[kCubeSlots][S * S * kRow];
-    int mCubeSlot = 0;
+    probe_detail::FootprintCache<S> mFetch;
 };
 
 extern template class ProbeT<2>;

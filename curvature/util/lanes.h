@@ -151,4 +151,29 @@ CURVFLOW_INLINE D4 fma(D4 a, D4 b, D4 c) {
     return r;
 }
 
+// ---- curvature: the probe's fetch and locate ----
+
+/// The lower and the upper four lanes of eight.
+CURVFLOW_INLINE F4 lowHalf(F8 v) { return __builtin_shufflevector(v, v, 0, 1, 2, 3); }
+CURVFLOW_INLINE F4 highHalf(F8 v) { return __builtin_shufflevector(v, v, 4, 5, 6, 7); }
+
+/// Lane i of the result is lane (idx[i] mod 8) of v: a permutation chosen at run time (one
+/// vpermps on AVX2). Pure data movement: the same bits in every instantiation.
+CURVFLOW_INLINE F8 permute(F8 v, I8 idx) {
+#if defined(__clang__)
+    F8 r;
+    for (int i = 0; i < 8; ++i) r[i] = v[idx[i] & 7];
+    return r;
+#else
+    return __builtin_shuffle(v, idx & 7);
+#endif
+}
+
+/// The four 64-bit masks as 32-bit masks (the reverse of widen).
+CURVFLOW_INLINE I4 narrow(L4 m) { return __builtin_convertvector(m, I4); }
+/// Four doubles to int32, truncated toward zero; every lane must be within the int range.
+CURVFLOW_INLINE I4 truncToInt(D4 x) { return __builtin_convertvector(x, I4); }
+/// Four int32 as doubles (exact).
+CURVFLOW_INLINE D4 toDouble(I4 x) { return __builtin_convertvector(x, D4); }
+
 }  // namespace curvflow::simd

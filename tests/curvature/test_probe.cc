@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "curvature/fields.h"
@@ -16,9 +17,12 @@
 #include "curvature/measure.h"
 #include "curvature/probe.h"
 #include "curvature/util/error.h"
+#include "curvature/util/simd.h"
+#include "probe_test_grids.h"
 
 using namespace curvflow;
 using namespace curvflow::curvature;
+using curvflow::curvature::testgrids::mixedContentGrid;
 
 namespace {
 
@@ -435,31 +439,6 @@ TEST(Probe, RejectsUnusableSetups) {
 
 namespace {
 
-/// A grid whose footprints meet every kind of tree content: dense leaves with random values,
-/// leaves with inactive voxels, an active and an inactive tile the size of a leaf, and the
-/// background; leaves at negative coordinates too.
-openvdb::FloatGrid::Ptr mixedContentGrid() {
-    openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(-0.75f);
-    grid->setTransform(makeTransform(Eigen::Vector3d(0.1, 0.12, 0.15).asDiagonal(),
-                                     Eigen::Vector3d(0.3, -0.2, 0.1)));
-    openvdb::FloatGrid::Accessor acc = grid->getAccessor();
-    std::mt19937 rng(11);
-    std::uniform_real_distribution<float> value(-2.0f, 2.0f);
-    std::uniform_int_distribution<int> coin(0, 9);
-    for (int x = -8; x < 16; ++x) {
-        for (int y = -8; y < 16; ++y) {
-            for (int z = -8; z < 8; ++z) {
-                if (x >= 8 && y >= 8) continue;  // leave this corner to tiles / background
-                acc.setValue(openvdb::Coord(x, y, z), value(rng));
-                if (x < 0 && coin(rng) == 0) acc.setValueOff(openvdb::Coord(x, y, z));
-            }
-        }
-    }
-    grid->tree().addTile(1, openvdb::Coord(8, 8, -8), 1.25f, true);   // active, leaf-sized
-    grid->tree().addTile(1, openvdb::Coord(8, 8, 0), -0.5f, false);   // inactive
-    return grid;
-}
-
 /// The textbook convolution the probe must equal: sum over the footprint of
 /// w(x) w(y) w(z) f(ijk) with one accessor lookup per voxel, in index space.
 struct NaiveSample {
@@ -504,8 +483,9 @@ NaiveSample naiveProbe(const openvdb::FloatGrid& grid, const FilterSet& fs,
 }  // namespace
 
 /// The fetch (leaf rows split at leaf boundaries, tiles and background read like leaves, the
-/// active mask read byte-wise) and both contractions against the textbook sum, for every
-/// support: value, gradient, Hessian and the band flag, at random points of mixed content.
+/// active mask read byte-wise) and the contraction, in both instantiations, against the
+/// textbook sum, for every support: value, gradient, Hessian and the band flag, at random
+/// points of mixed content.
 TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
     const openvdb::FloatGrid::Ptr grid = mixedContentGrid();
     const Eigen::Matrix3d J =
@@ -517,20 +497,43 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
     for (const char* spec : {"bspline3", "catmull-rom", "c4hexic", "moller8"}) {
         SCOPED_TRACE(spec);
         const FilterSet fs = FilterSet::fromSpec(spec);
-        Probe probe(*grid, fs);
         for (int mode = 0; mode < 4; ++mode) {
-            // scalar / AVX2 fetch and contraction, leaves found by the tree / the leaf table
-            const bool vectorized = mode & 1, withTable = mode & 2;
-            SCOPED_TRACE(testing::Message() << "vectorized " << vectorized << " table " << withTable);
-            probe.visit([&](auto& p) { p.setVectorized(vectorized); });
+            // the plain / AVX2 instantiation of the kernels, leaves found by the tree / the
+            // leaf table
+            const simd::Isa isa = mode & 1 ? simd::Isa::Avx2 : simd::Isa::Scalar;
+            const bool withTable = mode & 2;
+            if (isa == simd::Isa::Avx2 && simd::cpuBest() != simd::Isa::Avx2) continue;
+            SCOPED_TRACE(testing::Message() << simd::name(isa) << " table " << withTable);
+            const simd::ScopedIsa scoped(isa);
+            Probe probe(*grid, fs);
+            EXPECT_EQ(probe.visit([](auto& p) { return p.isa(); }), isa);
             probe.setLeafTable(withTable ? &table : nullptr);
             Probe plain(*grid, fs);  // no table
-            plain.visit([&](auto& p) { p.setVectorized(vectorized); });
             int mixed = 0;
-            const std::uint64_t tableFetches0 =
-                probe.visit([](auto& p) { return p.tableFetchCount(); });
+            // the fetches the probe must make (one per new cell), and those whose footprint
+            // meets only leaves (no tile, no background): the ones the table serves
+            std::uint64_t fetches = 0, tableServed = 0;
+            openvdb::Coord lastLo(std::numeric_limits<int>::max());
             for (int i = 0; i < 600; ++i) {
                 const Eigen::Vector3d xi(u(rng), u(rng), 0.5 * u(rng) - 4.0);
+                const int S = fs.support();
+                const openvdb::Coord lo(int(std::floor(xi[0])) - S / 2 + 1,
+                                        int(std::floor(xi[1])) - S / 2 + 1,
+                                        int(std::floor(xi[2])) - S / 2 + 1);
+                if (lo != lastLo) {
+                    ++fetches;
+                    bool leaves = true;
+                    for (int o = 0; o < 8; ++o) {
+                        const openvdb::Coord d(o & 1, (o >> 1) & 1, (o >> 2) & 1);
+                        bool reached = true;
+                        for (int a = 0; a < 3; ++a) reached &= d[a] == 0 || (lo[a] & 7) + S > 8;
+                        const openvdb::Coord leaf =
+                            (lo & ~7).offsetBy(8 * d[0], 8 * d[1], 8 * d[2]);
+                        if (reached) leaves &= grid->tree().probeConstLeaf(leaf) != nullptr;
+                    }
+                    tableServed += leaves;
+                    lastLo = lo;
+                }
                 const NaiveSample ref = naiveProbe(*grid, fs, xi);
                 const Sample s = probe.visit([&](auto& p) { return p.atIndex(xi, Need::Hessian); });
                 if (withTable) {  // the table changes how leaves are found, not one bit
@@ -564,14 +567,14 @@ TEST(Probe, MatchesANaiveConvolutionOverLeavesTilesAndBackground) {
             // the points reached tiles, background and inactive voxels, and active content
             EXPECT_GT(mixed, 30);
             EXPECT_LT(mixed, 600 - 30);
-            // with the table and AVX2, footprints within leaves took the branch-free path
-            // (the rest the general one); without either, none did
+            // with the table, exactly the footprints that meet only leaves took the table path
+            // (the rest walked the tree); without it, none did
             const std::uint64_t tableFetches =
-                probe.visit([](auto& p) { return p.tableFetchCount(); }) - tableFetches0;
-            const bool fastPath = vectorized && withTable && ProbeT<4>::cpuHasAvx2Fma() &&
-                                  fs.support() > 2;
-            if (fastPath) {
-                EXPECT_GT(tableFetches, 100u);
+                probe.visit([](auto& p) { return p.tableFetchCount(); });
+            EXPECT_EQ(probe.visit([](auto& p) { return p.fetchCount(); }), fetches);
+            if (withTable) {
+                EXPECT_EQ(tableFetches, tableServed);
+                EXPECT_GT(tableFetches, 90u);
                 EXPECT_LT(tableFetches, probe.visit([](auto& p) { return p.fetchCount(); }));
             } else {
                 EXPECT_EQ(tableFetches, 0u);
@@ -659,34 +662,4 @@ TEST(Probe, LeafTableHoldsTheLeavesOfItsGrid) {
     Probe probe(*grid, FilterSet::fromSpec("bspline3"));
     const LeafTable other(sparse);
     EXPECT_THROW(probe.setLeafTable(&other), ConfigError);
-}
-
-/// The AVX2 contraction is the scalar one up to round-off, on an anisotropic rotated grid.
-TEST(Probe, VectorizedAndScalarContractionsAgree) {
-    if (!ProbeT<4>::cpuHasAvx2Fma()) GTEST_SKIP() << "this CPU has no AVX2 + FMA";
-    const Eigen::Matrix3d R =
-        Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, -1, 2).normalized()).toRotationMatrix();
-    const openvdb::FloatGrid::Ptr grid = sampleField(
-        MarschnerLobb(), *makeTransform(R * Eigen::Vector3d(0.05, 0.05, 0.07).asDiagonal(),
-                                       Eigen::Vector3d::Zero()),
-        openvdb::CoordBBox(openvdb::Coord(-24), openvdb::Coord(24)));
-    std::mt19937 rng(3);
-    std::uniform_real_distribution<double> u(-0.7, 0.7);
-    for (const std::string& spec : namedFilterSets()) {
-        SCOPED_TRACE(spec);
-        Probe a(*grid, FilterSet::fromSpec(spec)), b(*grid, FilterSet::fromSpec(spec));
-        a.visit([](auto& p) { p.setVectorized(false); });
-        b.visit([](auto& p) { p.setVectorized(true); });
-        EXPECT_TRUE(b.visit([](auto& p) { return p.vectorized() || p.support() <= 2; }));
-        for (int i = 0; i < 300; ++i) {
-            const Eigen::Vector3d x(u(rng), u(rng), u(rng));
-            const Sample sa = a.visit([&](auto& p) { return p.atWorld(x, Need::Hessian); });
-            const Sample sb = b.visit([&](auto& p) { return p.atWorld(x, Need::Hessian); });
-            const double gs = std::max(1.0, sa.gradient.norm()), hs = std::max(1.0, sa.hessian.norm());
-            EXPECT_NEAR(sa.value, sb.value, 1e-12);
-            EXPECT_LT((sa.gradient - sb.gradient).norm(), 1e-12 * gs);
-            EXPECT_LT((sa.hessian - sb.hessian).norm(), 1e-12 * hs);
-            EXPECT_EQ(sa.flags, sb.flags);
-        }
-    }
 }
