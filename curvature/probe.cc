@@ -6,8 +6,8 @@
 /// The weights, the contraction and the four-point locate are lane kernels written once
 /// (curvature/util/lanes.h) and instantiated plainly and for AVX2. This file is compiled with
 /// -ffp-contract=off (CMakeLists.txt, curvflow_exact_fp): the only fused multiply-adds are
-/// the explicit simd::fma calls, which the plain instantiation computes with std::fma, so the
-/// two instantiations round alike and give the same bits.
+/// the explicit simd::fmaFor calls, which the plain instantiation computes with std::fma,
+/// so the two instantiations round alike and give the same bits.
 ///
 /// The contraction runs x -> y -> z over z-rows held as 4-double lanes: the x and y weights
 /// are broadcast, so every step is a vertical multiply-add, and only the last dot products
@@ -71,34 +71,38 @@ CURVFLOW_INLINE void hornerRow(const double (*c)[KR], int degree, double t, doub
 
 // ---- lane kernels ----
 
-/// x in every lane, exactly: -0.0 stays -0.0 (the sign of a zero offset or weight is kept
-/// as the scalar arithmetic keeps it).
-CURVFLOW_INLINE simd::D4 broadcast(double x) { return simd::D4{x, x, x, x}; }
-
-/// The KR weights of one kernel at the three axes' offsets t[0..2]: w[a][j] = sum_i c[i][j]
-/// t_a^i by Horner, in lanes with one fused multiply-add per step (the three axes
-/// interleaved, independent chains); S = 2 rows by hornerRow.
-template <class Isa, int KR>
-CURVFLOW_INLINE void weightsKernel(const double (*c)[KR], int degree, const double (&t)[3],
-                                   double (*w)[KR]) {
+/// The weights of the kernels tables[0 .. maxOrder] (value, d1, d2) at the three axes'
+/// offsets t[0..2]: w[o][a][j] = sum_i c[i][j] t_a^i by Horner, in lanes with one fused
+/// multiply-add per step (the three axes interleaved: independent chains); S = 2 rows by
+/// hornerRow.
+template <class Isa, int KR, class Table>
+CURVFLOW_INLINE void weightsKernel(const Table (&tables)[3], int maxOrder, const double (&t)[3],
+                                   double (&w)[3][3][KR]) {
     using namespace simd;
     if constexpr (KR % 4 != 0) {
-        for (int a = 0; a < 3; ++a) hornerRow<KR>(c, degree, t[a], w[a]);
+        for (int o = 0; o <= maxOrder; ++o) {
+            for (int a = 0; a < 3; ++a) hornerRow<KR>(tables[o].c, tables[o].degree, t[a], w[o][a]);
+        }
     } else {
         constexpr int NV = KR / 4;
-        D4 acc[3][NV];
-        const D4 tv[3] = {broadcast(t[0]), broadcast(t[1]), broadcast(t[2])};
-        for (int a = 0; a < 3; ++a) {
-            for (int v = 0; v < NV; ++v) acc[a][v] = loadD4(c[degree] + 4 * v);
-        }
-        for (int i = degree - 1; i >= 0; --i) {
-            for (int v = 0; v < NV; ++v) {
-                const D4 ci = loadD4(c[i] + 4 * v);
-                for (int a = 0; a < 3; ++a) acc[a][v] = fma(acc[a][v], tv[a], ci);
+        const D4 tv[3] = {broadcastFor<Isa>(&t[0]), broadcastFor<Isa>(&t[1]),
+                          broadcastFor<Isa>(&t[2])};
+        for (int o = 0; o <= maxOrder; ++o) {
+            const double (*c)[KR] = tables[o].c;
+            const int degree = tables[o].degree;
+            D4 acc[3][NV];
+            for (int a = 0; a < 3; ++a) {
+                for (int v = 0; v < NV; ++v) acc[a][v] = loadD4(c[degree] + 4 * v);
             }
-        }
-        for (int a = 0; a < 3; ++a) {
-            for (int v = 0; v < NV; ++v) store(w[a] + 4 * v, acc[a][v]);
+            for (int i = degree - 1; i >= 0; --i) {
+                for (int v = 0; v < NV; ++v) {
+                    const D4 ci = loadD4(c[i] + 4 * v);
+                    for (int a = 0; a < 3; ++a) acc[a][v] = fmaFor<Isa>(acc[a][v], tv[a], ci);
+                }
+            }
+            for (int a = 0; a < 3; ++a) {
+                for (int v = 0; v < NV; ++v) store(w[o][a] + 4 * v, acc[a][v]);
+            }
         }
     }
 }
@@ -115,10 +119,10 @@ CURVFLOW_INLINE simd::D4 sum4(simd::D4 a, simd::D4 b, simd::D4 c, simd::D4 d) {
 }
 
 /// sum_v t[v] * wz[4 v .. 4 v + 4), lane by lane: the NV lanes of a z-row folded into one.
-template <int NV>
+template <class Isa, int NV>
 CURVFLOW_INLINE simd::D4 fold(const simd::D4* t, const double* wz) {
     simd::D4 p = t[0] * simd::loadD4(wz);
-    for (int v = 1; v < NV; ++v) p = simd::fma(t[v], simd::loadD4(wz + 4 * v), p);
+    for (int v = 1; v < NV; ++v) p = simd::fmaFor<Isa>(t[v], simd::loadD4(wz + 4 * v), p);
     return p;
 }
 
@@ -173,29 +177,30 @@ CURVFLOW_INLINE void contractKernel(const double* cube, const double (&w)[3][3][
             for (int v = 0; v < NV; ++v) a0[v] = a1[v] = a2[v] = zero;
             for (int x = 0; x < S; ++x) {
                 const double* row = cube + (x * S + y) * KR;
-                const D4 b0 = broadcast(w[0][0][x]);  // orders above ORDER: not computed
-                const D4 b1 = ORDER >= 1 ? broadcast(w[1][0][x]) : zero;
-                const D4 b2 = ORDER >= 2 ? broadcast(w[2][0][x]) : zero;
+                // orders above ORDER: not computed
+                const D4 b0 = broadcastFor<Isa>(&w[0][0][x]);
+                const D4 b1 = ORDER >= 1 ? broadcastFor<Isa>(&w[1][0][x]) : zero;
+                const D4 b2 = ORDER >= 2 ? broadcastFor<Isa>(&w[2][0][x]) : zero;
                 for (int v = 0; v < NV; ++v) {
                     const D4 c = loadD4(row + 4 * v);
-                    a0[v] = fma(b0, c, a0[v]);
-                    if constexpr (ORDER >= 1) a1[v] = fma(b1, c, a1[v]);
-                    if constexpr (ORDER >= 2) a2[v] = fma(b2, c, a2[v]);
+                    a0[v] = fmaFor<Isa>(b0, c, a0[v]);
+                    if constexpr (ORDER >= 1) a1[v] = fmaFor<Isa>(b1, c, a1[v]);
+                    if constexpr (ORDER >= 2) a2[v] = fmaFor<Isa>(b2, c, a2[v]);
                 }
             }
-            const D4 y0 = broadcast(w[0][1][y]);
-            const D4 y1 = ORDER >= 1 ? broadcast(w[1][1][y]) : zero;
-            const D4 y2 = ORDER >= 2 ? broadcast(w[2][1][y]) : zero;
+            const D4 y0 = broadcastFor<Isa>(&w[0][1][y]);
+            const D4 y1 = ORDER >= 1 ? broadcastFor<Isa>(&w[1][1][y]) : zero;
+            const D4 y2 = ORDER >= 2 ? broadcastFor<Isa>(&w[2][1][y]) : zero;
             for (int v = 0; v < NV; ++v) {
-                t00[v] = fma(y0, a0[v], t00[v]);
+                t00[v] = fmaFor<Isa>(y0, a0[v], t00[v]);
                 if constexpr (ORDER >= 1) {
-                    t10[v] = fma(y0, a1[v], t10[v]);
-                    t01[v] = fma(y1, a0[v], t01[v]);
+                    t10[v] = fmaFor<Isa>(y0, a1[v], t10[v]);
+                    t01[v] = fmaFor<Isa>(y1, a0[v], t01[v]);
                 }
                 if constexpr (ORDER >= 2) {
-                    t20[v] = fma(y0, a2[v], t20[v]);
-                    t11[v] = fma(y1, a1[v], t11[v]);
-                    t02[v] = fma(y2, a0[v], t02[v]);
+                    t20[v] = fmaFor<Isa>(y0, a2[v], t20[v]);
+                    t11[v] = fmaFor<Isa>(y1, a1[v], t11[v]);
+                    t02[v] = fmaFor<Isa>(y2, a0[v], t02[v]);
                 }
             }
         }
@@ -205,18 +210,18 @@ CURVFLOW_INLINE void contractKernel(const double* cube, const double (&w)[3][3][
         const double* wz2 = w[2][2];
         alignas(32) double r[12];
         if constexpr (ORDER == 0) {
-            store(r, sum4(fold<NV>(t00, wz0), zero, zero, zero));
+            store(r, sum4(fold<Isa, NV>(t00, wz0), zero, zero, zero));
             d[kF] = r[0];
         } else if constexpr (ORDER == 1) {
-            store(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0),
-                          fold<NV>(t00, wz1)));
+            store(r, sum4(fold<Isa, NV>(t00, wz0), fold<Isa, NV>(t10, wz0), fold<Isa, NV>(t01, wz0),
+                          fold<Isa, NV>(t00, wz1)));
             d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
         } else {
-            store(r, sum4(fold<NV>(t00, wz0), fold<NV>(t10, wz0), fold<NV>(t01, wz0),
-                          fold<NV>(t00, wz1)));
-            store(r + 4, sum4(fold<NV>(t20, wz0), fold<NV>(t11, wz0), fold<NV>(t10, wz1),
-                              fold<NV>(t02, wz0)));
-            store(r + 8, sum4(fold<NV>(t01, wz1), fold<NV>(t00, wz2), zero, zero));
+            store(r, sum4(fold<Isa, NV>(t00, wz0), fold<Isa, NV>(t10, wz0), fold<Isa, NV>(t01, wz0),
+                          fold<Isa, NV>(t00, wz1)));
+            store(r + 4, sum4(fold<Isa, NV>(t20, wz0), fold<Isa, NV>(t11, wz0), fold<Isa, NV>(t10, wz1),
+                              fold<Isa, NV>(t02, wz0)));
+            store(r + 8, sum4(fold<Isa, NV>(t01, wz1), fold<Isa, NV>(t00, wz2), zero, zero));
             d[kF] = r[0]; d[kFx] = r[1]; d[kFy] = r[2]; d[kFz] = r[3];
             d[kFxx] = r[4]; d[kFxy] = r[5]; d[kFxz] = r[6]; d[kFyy] = r[7];
             d[kFyz] = r[8]; d[kFzz] = r[9];
@@ -239,58 +244,53 @@ CURVFLOW_INLINE unsigned locate4Kernel(const Eigen::Matrix3d& J, const Eigen::Ve
     const Eigen::Vector3d* p[4];
     for (int l = 0; l < 4; ++l) p[l] = x[l < count ? l : 0];
     D4 X[3];
-    for (int k = 0; k < 3; ++k) X[k] = D4{(*p[0])[k], (*p[1])[k], (*p[2])[k], (*p[3])[k]};
+    for (int k = 0; k < 3; ++k) X[k] = joinD4((*p[0])[k], (*p[1])[k], (*p[2])[k], (*p[3])[k]);
     L4 inside = ~L4{};
     for (int a = 0; a < 3; ++a) {
-        D4 xi = broadcast(J(a, 0)) * X[0];
-        xi = xi + broadcast(J(a, 1)) * X[1];
-        xi = xi + broadcast(J(a, 2)) * X[2];
-        xi = xi + broadcast(offset[a]);
-        const L4 in = abs(xi) < broadcast(kFar);
+        D4 xi = broadcastFor<Isa>(&J(a, 0)) * X[0];
+        xi = xi + broadcastFor<Isa>(&J(a, 1)) * X[1];
+        xi = xi + broadcastFor<Isa>(&J(a, 2)) * X[2];
+        xi = xi + broadcastFor<Isa>(&offset[a]);
+        const L4 in = abs(xi) < D4{kFar, kFar, kFar, kFar};
         inside &= in;
-        // i0 = floor(x) = trunc(x) - (x < trunc(x)), exact, of the lanes in range only (the
-        // others are not placed), as locate()'s floorToInt
-        const D4 x = select(in, xi, D4{});
-        const I4 truncated = truncToInt(x);
-        const I4 i0 = truncated + narrow(x < toDouble(truncated));
+        // floor of the lanes in range only (the others are not placed)
+        const I4 i0 = floorToI4<Isa>(select(in, xi, D4{}));
         // t = x - double(i0), as locate() (x = -0 gives t = -0 there too)
-        store(t[a], xi - toDouble(i0));
+        store(t[a], xi - toDoubleFor<Isa>(i0));
         const I4 first = i0 - (I4{} + lead);
         std::memcpy(lo[a], &first, sizeof first);
     }
     return bitsOfMask(inside);
 }
 
-// ---- the kernels' two instantiations ----
-
+// The two instantiations of each kernel; the plain one out of line like the AVX2 one, so
+// that the caller stays small.
 template <int KR, class Table>
-void weightsPlain(const Table (&tables)[3], int maxOrder, const double (&t)[3],
-                  double (&w)[3][3][KR]) {
-    for (int o = 0; o <= maxOrder; ++o) {
-        weightsKernel<simd::Plain, KR>(tables[o].c, tables[o].degree, t, w[o]);
-    }
+__attribute__((noinline)) void weightsPlain(const Table (&tables)[3], int maxOrder,
+                                            const double (&t)[3], double (&w)[3][3][KR]) {
+    weightsKernel<simd::Plain, KR>(tables, maxOrder, t, w);
 }
 template <int S>
-void contractPlain(const double* cube, const double (&w)[3][3][rowLength(S)], int order,
-                   double* d) {
+__attribute__((noinline)) void contractPlain(const double* cube,
+                                             const double (&w)[3][3][rowLength(S)], int order,
+                                             double* d) {
     switch (order) {
         case 0: contractKernel<simd::Plain, S, 0>(cube, w, d); return;
         case 1: contractKernel<simd::Plain, S, 1>(cube, w, d); return;
         default: contractKernel<simd::Plain, S, 2>(cube, w, d); return;
     }
 }
-unsigned locate4Plain(const Eigen::Matrix3d& J, const Eigen::Vector3d& offset,
-                      const Eigen::Vector3d* const* x, int count, int lead, double (&t)[3][4],
-                      int (&lo)[3][4]) {
+__attribute__((noinline)) unsigned locate4Plain(const Eigen::Matrix3d& J,
+                                                const Eigen::Vector3d& offset,
+                                                const Eigen::Vector3d* const* x, int count,
+                                                int lead, double (&t)[3][4], int (&lo)[3][4]) {
     return locate4Kernel<simd::Plain>(J, offset, x, count, lead, t, lo);
 }
 #if CURVFLOW_X86
 template <int KR, class Table>
 CURVFLOW_TARGET_AVX2 void weightsAvx2(const Table (&tables)[3], int maxOrder,
                                       const double (&t)[3], double (&w)[3][3][KR]) {
-    for (int o = 0; o <= maxOrder; ++o) {
-        weightsKernel<simd::Avx2, KR>(tables[o].c, tables[o].degree, t, w[o]);
-    }
+    weightsKernel<simd::Avx2, KR>(tables, maxOrder, t, w);
 }
 template <int S>
 CURVFLOW_TARGET_AVX2 void contractAvx2(const double* cube, const double (&w)[3][3][rowLength(S)],
@@ -361,7 +361,7 @@ double ProbeT<S>::valueBoundFactor(const WeightTable& table) {
 
 template <int S>
 ProbeT<S>::ProbeT(const openvdb::FloatGrid& grid, const FilterSet& filters)
-    : mGrid(&grid), mFilters(filters), mAvx2(simd::avx2()), mFetch(grid, simd::active()) {
+    : mGrid(&grid), mFilters(filters), mAvx2(simd::avx2()), mFetch(grid, isa()) {
     CF_CHECK(ConfigError, filters.support() <= S, "filter set '", filters.spec(), "' has support ",
              filters.support(), ", more than the probe's ", S);
     setTable(mTable[0], filters.value);

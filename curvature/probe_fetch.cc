@@ -18,39 +18,53 @@ namespace {
 using LeafT = openvdb::FloatTree::LeafNodeType;
 static_assert(LeafT::LOG2DIM == 3, "the fetch assumes 8^3 leaves");
 
+/// The lane constants of the row copies of one fetch (the same for every row).
+struct RowLanes {
+    simd::I8 fromA;  ///< source lane j: from the first leaf's row where j >= z0
+    simd::I8 perm;   ///< lane l <- source lane (z0 + l) & 7
+    simd::I8 inS;    ///< lanes below S (the others are the row's padding)
+};
+template <int S>
+CURVFLOW_INLINE RowLanes rowLanes(int z0) {
+    const simd::I8 lane = {0, 1, 2, 3, 4, 5, 6, 7};
+    const simd::I8 z = {z0, z0, z0, z0, z0, z0, z0, z0};
+    const simd::I8 s = {S, S, S, S, S, S, S, S};
+    return {lane >= z, (lane + z) & 7, lane < s};
+}
+
 /// One z-row of a footprint as KR doubles: lane l < S is voxel z0 + l of the row that starts
 /// in the leaf row `a` (8 floats) and continues in `b`, the next leaf's row along z (Cross:
 /// z0 + S > 8; otherwise b is not read); lanes from S on are 0 (the cube's padding).
-template <int S, int KR, bool Cross>
-CURVFLOW_INLINE void convertRow(double* dst, const float* a, const float* b, int z0) {
+template <class Isa, int S, int KR, bool Cross>
+CURVFLOW_INLINE void convertRow(double* dst, const float* a, const float* b, int z0,
+                                const RowLanes& lanes) {
     using namespace simd;
     if constexpr (KR == 2) {  // S = 2: two scalars
         dst[0] = a[z0];
         dst[1] = Cross ? b[0] : a[z0 + 1];
     } else if constexpr (KR == 4 && !Cross) {  // z0 + 4 <= 8: four floats of a
-        store(dst, toDouble(loadF4(a + z0)));
+        store(dst, toDoubleFor<Isa>(loadF4(a + z0)));
     } else {
-        // source lane j: a's voxel j from z0 on, b's below z0; then lane l <- source (z0 + l) & 7
-        const I8 lane = {0, 1, 2, 3, 4, 5, 6, 7};
         const F8 ra = loadF8(a);
-        const F8 source = Cross ? select(lane >= splatI8(z0), ra, loadF8(b)) : ra;
-        F8 v = permute(source, lane + splatI8(z0));
-        if constexpr (KR == 8 && S < 8) v = keep(lane < splatI8(S), v);
-        store(dst, toDouble(lowHalf(v)));
-        if constexpr (KR == 8) store(dst + 4, toDouble(highHalf(v)));
+        const F8 source = Cross ? select(lanes.fromA, ra, loadF8(b)) : ra;
+        F8 v = permute(source, lanes.perm);
+        if constexpr (KR == 8 && S < 8) v = keep(lanes.inS, v);
+        store(dst, toDoubleFor<Isa>(lowHalf(v)));
+        if constexpr (KR == 8) store(dst + 4, toDoubleFor<Isa>(highHalf(v)));
     }
 }
 
 /// The S x S z-rows of a footprint through the leaf slots, NZ voxels of each from the first
 /// leaf along z and S - NZ from the next; @return whether every voxel copied is active
 /// (checked only with checkMasks: the caller knows when every slot is dense).
-template <int S, int NZ>
+template <class Isa, int S, int NZ>
 CURVFLOW_INLINE bool slotRowsKernel(double* cube, const openvdb::Coord& lo,
                                     const LeafSlot* const (&slots)[2][2][2], bool checkMasks) {
     constexpr int KR = rowLength(S);
     constexpr bool kCross = NZ < S;
     const int bx = lo[0] & 7, by = lo[1] & 7;
     const int z0 = kCross ? 8 - NZ : lo[2] & 7;  // z0 + NZ <= 8
+    const RowLanes lanes = rowLanes<S>(z0);
     constexpr unsigned kBitsA = (1u << NZ) - 1u, kBitsB = (1u << (S - NZ)) - 1u;
     bool allActive = true;
     for (int x = 0; x < S; ++x) {
@@ -63,14 +77,15 @@ CURVFLOW_INLINE bool slotRowsKernel(double* cube, const openvdb::Coord& lo,
             const float* ra = a.data ? a.data + (row << 3) : a.tileRow;
             if constexpr (kCross) {
                 const LeafSlot& b = *slots[ix][iy][1];
-                convertRow<S, KR, true>(dst, ra, b.data ? b.data + (row << 3) : b.tileRow, z0);
+                const float* rb = b.data ? b.data + (row << 3) : b.tileRow;
+                convertRow<Isa, S, KR, true>(dst, ra, rb, z0, lanes);
                 if (checkMasks) {
                     const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
                     const unsigned mb = b.activeBytes ? b.activeBytes[row] : b.tileActive;
                     allActive &= ((ma >> z0) & kBitsA) == kBitsA && (mb & kBitsB) == kBitsB;
                 }
             } else {
-                convertRow<S, KR, false>(dst, ra, ra, z0);
+                convertRow<Isa, S, KR, false>(dst, ra, ra, z0, lanes);
                 if (checkMasks) {
                     const unsigned ma = a.activeBytes ? a.activeBytes[row] : a.tileActive;
                     allActive &= ((ma >> z0) & kBitsA) == kBitsA;
@@ -87,14 +102,14 @@ template <class Isa, int S>
 CURVFLOW_INLINE bool slotRows(double* cube, const openvdb::Coord& lo,
                               const LeafSlot* const (&slots)[2][2][2], bool checkMasks, int nz) {
     switch (nz) {
-        case 1: return slotRowsKernel<S, 1>(cube, lo, slots, checkMasks);
-        case 2: return slotRowsKernel<S, (S >= 2 ? 2 : 1)>(cube, lo, slots, checkMasks);
-        case 3: return slotRowsKernel<S, (S >= 3 ? 3 : 1)>(cube, lo, slots, checkMasks);
-        case 4: return slotRowsKernel<S, (S >= 4 ? 4 : 1)>(cube, lo, slots, checkMasks);
-        case 5: return slotRowsKernel<S, (S >= 5 ? 5 : 1)>(cube, lo, slots, checkMasks);
-        case 6: return slotRowsKernel<S, (S >= 6 ? 6 : 1)>(cube, lo, slots, checkMasks);
-        case 7: return slotRowsKernel<S, (S >= 7 ? 7 : 1)>(cube, lo, slots, checkMasks);
-        default: return slotRowsKernel<S, (S >= 8 ? 8 : 1)>(cube, lo, slots, checkMasks);
+        case 1: return slotRowsKernel<Isa, S, 1>(cube, lo, slots, checkMasks);
+        case 2: return slotRowsKernel<Isa, S, (S >= 2 ? 2 : 1)>(cube, lo, slots, checkMasks);
+        case 3: return slotRowsKernel<Isa, S, (S >= 3 ? 3 : 1)>(cube, lo, slots, checkMasks);
+        case 4: return slotRowsKernel<Isa, S, (S >= 4 ? 4 : 1)>(cube, lo, slots, checkMasks);
+        case 5: return slotRowsKernel<Isa, S, (S >= 5 ? 5 : 1)>(cube, lo, slots, checkMasks);
+        case 6: return slotRowsKernel<Isa, S, (S >= 6 ? 6 : 1)>(cube, lo, slots, checkMasks);
+        case 7: return slotRowsKernel<Isa, S, (S >= 7 ? 7 : 1)>(cube, lo, slots, checkMasks);
+        default: return slotRowsKernel<Isa, S, (S >= 8 ? 8 : 1)>(cube, lo, slots, checkMasks);
     }
 }
 
@@ -104,10 +119,11 @@ CURVFLOW_INLINE bool slotRows(double* cube, const openvdb::Coord& lo,
 /// CrossZ: the rows run into the next leaf along z (for a raster-sorted list the same from
 /// one probe to the next, so the branch predicts well). Dense: every leaf reached is all
 /// active, and the masks are not read.
-template <int S, bool Dense, bool CrossZ>
+template <class Isa, int S, bool Dense, bool CrossZ>
 CURVFLOW_INLINE unsigned tableRowsKernel(double* cube, const LeafTable::Entry* e0, std::size_t sx,
                                          std::size_t sy, int bx, int by, int z0) {
     constexpr int KR = rowLength(S);
+    const RowLanes lanes = rowLanes<S>(z0);
     unsigned active = ~0u;
     for (int x = 0; x < S; ++x) {
         const int lx = (bx + x) & 7;
@@ -117,8 +133,8 @@ CURVFLOW_INLINE unsigned tableRowsKernel(double* cube, const LeafTable::Entry* e
             const LeafTable::Entry& ea = ex[std::size_t((by + y) >> 3) * sy];
             const LeafTable::Entry& eb = (&ea)[CrossZ ? 1 : 0];
             const unsigned row = unsigned((lx << 3) | ly);
-            convertRow<S, KR, CrossZ>(cube + (x * S + y) * KR, ea.data + (row << 3),
-                                      eb.data + (row << 3), z0);
+            convertRow<Isa, S, KR, CrossZ>(cube + (x * S + y) * KR, ea.data + (row << 3),
+                                           eb.data + (row << 3), z0, lanes);
             if constexpr (!Dense) {
                 // without CrossZ, eb is ea and the bits it adds lie at z >= 8 - z0 >= S
                 active &= (unsigned(ea.maskBytes[row]) >> z0) |
@@ -129,27 +145,17 @@ CURVFLOW_INLINE unsigned tableRowsKernel(double* cube, const LeafTable::Entry* e
     return active;
 }
 
-template <class Isa, int S>
-CURVFLOW_INLINE unsigned tableRows(double* cube, const LeafTable::Entry* e0, std::size_t sx,
-                                   std::size_t sy, int bx, int by, int z0, bool dense, bool cz) {
-    if (cz) {
-        return dense ? tableRowsKernel<S, true, true>(cube, e0, sx, sy, bx, by, z0)
-                     : tableRowsKernel<S, false, true>(cube, e0, sx, sy, bx, by, z0);
-    }
-    return dense ? tableRowsKernel<S, true, false>(cube, e0, sx, sy, bx, by, z0)
-                 : tableRowsKernel<S, false, false>(cube, e0, sx, sy, bx, by, z0);
-}
-
-// The two instantiations of each kernel.
+// The two instantiations of each kernel; the plain one out of line like the AVX2 one, so
+// that the caller stays small.
 template <int S>
-bool slotRowsPlain(double* cube, const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
+__attribute__((noinline)) bool slotRowsPlain(double* cube, const openvdb::Coord& lo, const LeafSlot* const (&slots)[2][2][2],
                    bool checkMasks, int nz) {
     return slotRows<simd::Plain, S>(cube, lo, slots, checkMasks, nz);
 }
-template <int S>
-unsigned tableRowsPlain(double* cube, const LeafTable::Entry* e0, std::size_t sx, std::size_t sy,
-                        int bx, int by, int z0, bool dense, bool cz) {
-    return tableRows<simd::Plain, S>(cube, e0, sx, sy, bx, by, z0, dense, cz);
+template <int S, bool Dense, bool CrossZ>
+__attribute__((noinline)) unsigned tableRowsPlain(double* cube, const LeafTable::Entry* e0, std::size_t sx, std::size_t sy,
+                        int bx, int by, int z0) {
+    return tableRowsKernel<simd::Plain, S, Dense, CrossZ>(cube, e0, sx, sy, bx, by, z0);
 }
 #if CURVFLOW_X86
 template <int S>
@@ -158,11 +164,11 @@ CURVFLOW_TARGET_AVX2 bool slotRowsAvx2(double* cube, const openvdb::Coord& lo,
                                        int nz) {
     return slotRows<simd::Avx2, S>(cube, lo, slots, checkMasks, nz);
 }
-template <int S>
+template <int S, bool Dense, bool CrossZ>
 CURVFLOW_TARGET_AVX2 unsigned tableRowsAvx2(double* cube, const LeafTable::Entry* e0,
                                             std::size_t sx, std::size_t sy, int bx, int by,
-                                            int z0, bool dense, bool cz) {
-    return tableRows<simd::Avx2, S>(cube, e0, sx, sy, bx, by, z0, dense, cz);
+                                            int z0) {
+    return tableRowsKernel<simd::Avx2, S, Dense, CrossZ>(cube, e0, sx, sy, bx, by, z0);
 }
 #endif
 
@@ -234,15 +240,18 @@ bool FootprintCache<S>::fetchFromTable(const openvdb::Coord& lo) {
     const std::size_t sx = mLeafTable->strideX() & (std::size_t(0) - std::size_t(cx)),
                       sy = mLeafTable->strideY() & (std::size_t(0) - std::size_t(cy));
     double* cube = mCubes[mSlot];
-    unsigned active;
+    // one function per (dense, cz): each a short loop nest without a branch on them
+    auto rows = [&](auto denseConstant, auto czConstant) {
+        constexpr bool kDense = decltype(denseConstant)::value, kCz = decltype(czConstant)::value;
 #if CURVFLOW_X86
-    if (mAvx2) {
-        active = tableRowsAvx2<S>(cube, e0, sx, sy, bx, by, z0, dense, cz);
-    } else
+        if (mAvx2) return tableRowsAvx2<S, kDense, kCz>(cube, e0, sx, sy, bx, by, z0);
 #endif
-    {
-        active = tableRowsPlain<S>(cube, e0, sx, sy, bx, by, z0, dense, cz);
-    }
+        return tableRowsPlain<S, kDense, kCz>(cube, e0, sx, sy, bx, by, z0);
+    };
+    using std::false_type, std::true_type;
+    const unsigned active =
+        cz ? (dense ? rows(true_type(), true_type()) : rows(false_type(), true_type()))
+           : (dense ? rows(true_type(), false_type()) : rows(false_type(), false_type()));
     constexpr unsigned kFull = (1u << S) - 1u;
     ++mFetches;
     ++mTableFetches;

@@ -169,11 +169,69 @@ CURVFLOW_INLINE F8 permute(F8 v, I8 idx) {
 #endif
 }
 
+/// {a, b, c, d}, built as two halves: GCC compiles the element-wise initialiser of a
+/// 32-byte vector into a half-width store and a full-width reload (a store-forwarding stall).
+CURVFLOW_INLINE D4 joinD4(double a, double b, double c, double d) {
+    typedef double D2 __attribute__((vector_size(16)));
+    const D2 lo = {a, b}, hi = {c, d};
+    return __builtin_shufflevector(lo, hi, 0, 1, 2, 3);
+}
 /// The four 64-bit masks as 32-bit masks (the reverse of widen).
 CURVFLOW_INLINE I4 narrow(L4 m) { return __builtin_convertvector(m, I4); }
 /// Four doubles to int32, truncated toward zero; every lane must be within the int range.
 CURVFLOW_INLINE I4 truncToInt(D4 x) { return __builtin_convertvector(x, I4); }
 /// Four int32 as doubles (exact).
 CURVFLOW_INLINE D4 toDouble(I4 x) { return __builtin_convertvector(x, D4); }
+
+// Helpers for an instantiation Isa (the kernel's tag): where GCC's generic lowering of a
+// vector operation is poor in the AVX2 instantiation, it issues the one instruction itself
+// (GCC's builtin; clang lowers the generic form well). The plain one is the generic helper.
+// The results are the same either way.
+
+/// *p in every lane, exactly (-0.0 stays -0.0, where splatD4 adds +0.0). AVX2: one
+/// broadcast load, where GCC would load a whole row of such values and permute each out.
+template <class Isa>
+CURVFLOW_INLINE D4 broadcastFor(const double* p) {
+#if CURVFLOW_X86 && !defined(__clang__)
+    if constexpr (Isa::kAvx2) return (D4)__builtin_ia32_vbroadcastsd256(p);
+#endif
+    return D4{*p, *p, *p, *p};
+}
+/// toDouble(F4) (the generic lowering: two half-width conversions and an insert).
+template <class Isa>
+CURVFLOW_INLINE D4 toDoubleFor(F4 x) {
+#if CURVFLOW_X86 && !defined(__clang__)
+    if constexpr (Isa::kAvx2) return (D4)__builtin_ia32_cvtps2pd256(x);
+#endif
+    return toDouble(x);
+}
+/// toDouble(I4).
+template <class Isa>
+CURVFLOW_INLINE D4 toDoubleFor(I4 x) {
+#if CURVFLOW_X86 && !defined(__clang__)
+    if constexpr (Isa::kAvx2) return (D4)__builtin_ia32_cvtdq2pd256(x);
+#endif
+    return toDouble(x);
+}
+/// floor(x) as int32, exact for |x| < 2^31: AVX2 rounds down and converts; the plain one
+/// takes trunc(x) - (x < trunc(x)), with no libm call.
+template <class Isa>
+CURVFLOW_INLINE I4 floorToI4(D4 x) {
+#if CURVFLOW_X86 && !defined(__clang__)
+    if constexpr (Isa::kAvx2) return truncToInt((D4)__builtin_ia32_roundpd256(x, 0x1));
+#endif
+    const I4 t = truncToInt(x);
+    return t + narrow(x < toDouble(t));
+}
+/// fma(): the AVX2 one issues the FMA instruction, where fma()'s four std::fma must be
+/// regathered into one vector by the compiler, which GCC does not manage in every loop nest
+/// of a large kernel.
+template <class Isa>
+CURVFLOW_INLINE D4 fmaFor(D4 a, D4 b, D4 c) {
+#if CURVFLOW_X86 && !defined(__clang__)
+    if constexpr (Isa::kAvx2) return (D4)__builtin_ia32_vfmaddpd256(a, b, c);
+#endif
+    return fma(a, b, c);
+}
 
 }  // namespace curvflow::simd
