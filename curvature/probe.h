@@ -17,9 +17,10 @@
 /// by every probe in that cell (curvature/probe_fetch.h). No allocation, exception or virtual
 /// call per probe.
 ///
-/// The weights and the contraction are lane kernels (curvature/util/lanes.h), instantiated
-/// plainly and for AVX2: a probe reads simd::active() once, when it is constructed, and runs
-/// that instantiation for its lifetime. Both give the same bits.
+/// The weights, the contraction, atWorld4's locate and the fetch's row copies are lane
+/// kernels (curvature/util/lanes.h), instantiated plainly and for AVX2: a probe reads
+/// simd::active() once, when it is constructed, and runs that instantiation for its
+/// lifetime. Both give the same bits.
 #pragma once
 
 #include <openvdb/openvdb.h>
@@ -149,8 +150,8 @@ private:
     static bool locate(const Eigen::Vector3d& xIndex, double (&t)[3], openvdb::Coord& lo);
     /// The per-axis weights w[order][axis][j] at offsets t, orders 0 .. maxOrder.
     void weights(const double (&t)[3], int maxOrder, Weights& w) const;
-    /// The index-space derivatives d[0 .. kDerivCount) (f, the gradient, then the Hessian xx,
-    /// xy, xz, yy, yz, zz, as far as `order` asks) of `cube` with the weights.
+    /// The index-space derivatives d[0..10) (f, the gradient, then the Hessian xx, xy, xz,
+    /// yy, yz, zz, as far as `order` asks) of `cube` with the weights.
     void contract(const double* cube, const Weights& w, int order, double* d) const;
     /// The chain rule to world space: gradient g[0..2] and Hessian h[0..5] (xx, xy, xz, yy,
     /// yz, zz) at stride `stride` from contract's d; @return kSmallGradient or 0.

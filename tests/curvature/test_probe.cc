@@ -84,7 +84,9 @@ TEST(Probe, ReproducesPolynomialsToTheAccuracyDegreeOnAnyAffineGrid) {
                      " gradient " + std::to_string(ex.gradient) + " hessian " +
                      std::to_string(ex.hessian));
         EXPECT_GE(ex.value, 1) << "every set reproduces constants";
-        for (const auto& [mapName, xform] : testMaps()) {
+        for (const auto& map : testMaps()) {
+            const std::string& mapName = map.first;
+            const openvdb::math::Transform::Ptr& xform = map.second;  // (a lambda captures it)
             for (int degree = 0; degree <= std::min(ex.value - 1, Polynomial::kMaxDegree); ++degree) {
                 SCOPED_TRACE(mapName + " degree " + std::to_string(degree));
                 const Polynomial poly = Polynomial::random(degree, 17u + degree);

@@ -243,7 +243,9 @@ TEST(MeasureTable, RowsAreAtWorldThenEvaluateBitForBit) {
             });
             EXPECT_EQ(mismatches, 0u) << list << " on grid " << gi;
             EXPECT_GE(flagged, 3u) << list;  // at least the three non-points
-            if (gi == 0) EXPECT_GT(flagged, 100u) << list;  // and band-edge footprints
+            if (gi == 0) {
+                EXPECT_GT(flagged, 100u) << list;  // and band-edge footprints
+            }
         }
     }
 }
