@@ -2,7 +2,8 @@
 /// @file curvature/probe_fetch.cc
 /// @brief The footprint fetch: leaf slots, the table path, and the row copies as lane kernels
 /// instantiated plainly and for AVX2 (the same cube either way: floats are moved and widened
-/// to doubles, nothing is computed).
+/// to doubles, nothing is computed, so no floating-point flag matters here; the file is in
+/// curvflow_exact_fp only because every lanes.h source is).
 #include "curvature/probe_fetch.h"
 
 #include <algorithm>
