@@ -6,7 +6,7 @@
 /// The weights, the contraction and the four-point locate are lane kernels written once
 /// (curvature/util/lanes.h) and instantiated plainly and for AVX2. This file is compiled with
 /// -ffp-contract=off (CMakeLists.txt, curvflow_exact_fp): the only fused multiply-adds are
-/// the explicit simd::fmaFor calls, which the plain instantiation computes with std::fma,
+/// the explicit simd::fma calls, which the plain instantiation computes with std::fma,
 /// so the two instantiations round alike and give the same bits.
 ///
 /// The contraction runs x -> y -> z over z-rows held as 4-double lanes: the x and y weights
@@ -97,7 +97,7 @@ CURVFLOW_INLINE void weightsKernel(const Table (&tables)[3], int maxOrder, const
             for (int i = degree - 1; i >= 0; --i) {
                 for (int v = 0; v < NV; ++v) {
                     const D4 ci = loadD4(c[i] + 4 * v);
-                    for (int a = 0; a < 3; ++a) acc[a][v] = fmaFor<Isa>(acc[a][v], tv[a], ci);
+                    for (int a = 0; a < 3; ++a) acc[a][v] = fma<Isa>(acc[a][v], tv[a], ci);
                 }
             }
             for (int a = 0; a < 3; ++a) {
@@ -122,7 +122,7 @@ CURVFLOW_INLINE simd::D4 sum4(simd::D4 a, simd::D4 b, simd::D4 c, simd::D4 d) {
 template <class Isa, int NV>
 CURVFLOW_INLINE simd::D4 fold(const simd::D4* t, const double* wz) {
     simd::D4 p = t[0] * simd::loadD4(wz);
-    for (int v = 1; v < NV; ++v) p = simd::fmaFor<Isa>(t[v], simd::loadD4(wz + 4 * v), p);
+    for (int v = 1; v < NV; ++v) p = simd::fma<Isa>(t[v], simd::loadD4(wz + 4 * v), p);
     return p;
 }
 
@@ -183,24 +183,24 @@ CURVFLOW_INLINE void contractKernel(const double* cube, const double (&w)[3][3][
                 const D4 b2 = ORDER >= 2 ? broadcastFor<Isa>(&w[2][0][x]) : zero;
                 for (int v = 0; v < NV; ++v) {
                     const D4 c = loadD4(row + 4 * v);
-                    a0[v] = fmaFor<Isa>(b0, c, a0[v]);
-                    if constexpr (ORDER >= 1) a1[v] = fmaFor<Isa>(b1, c, a1[v]);
-                    if constexpr (ORDER >= 2) a2[v] = fmaFor<Isa>(b2, c, a2[v]);
+                    a0[v] = fma<Isa>(b0, c, a0[v]);
+                    if constexpr (ORDER >= 1) a1[v] = fma<Isa>(b1, c, a1[v]);
+                    if constexpr (ORDER >= 2) a2[v] = fma<Isa>(b2, c, a2[v]);
                 }
             }
             const D4 y0 = broadcastFor<Isa>(&w[0][1][y]);
             const D4 y1 = ORDER >= 1 ? broadcastFor<Isa>(&w[1][1][y]) : zero;
             const D4 y2 = ORDER >= 2 ? broadcastFor<Isa>(&w[2][1][y]) : zero;
             for (int v = 0; v < NV; ++v) {
-                t00[v] = fmaFor<Isa>(y0, a0[v], t00[v]);
+                t00[v] = fma<Isa>(y0, a0[v], t00[v]);
                 if constexpr (ORDER >= 1) {
-                    t10[v] = fmaFor<Isa>(y0, a1[v], t10[v]);
-                    t01[v] = fmaFor<Isa>(y1, a0[v], t01[v]);
+                    t10[v] = fma<Isa>(y0, a1[v], t10[v]);
+                    t01[v] = fma<Isa>(y1, a0[v], t01[v]);
                 }
                 if constexpr (ORDER >= 2) {
-                    t20[v] = fmaFor<Isa>(y0, a2[v], t20[v]);
-                    t11[v] = fmaFor<Isa>(y1, a1[v], t11[v]);
-                    t02[v] = fmaFor<Isa>(y2, a0[v], t02[v]);
+                    t20[v] = fma<Isa>(y0, a2[v], t20[v]);
+                    t11[v] = fma<Isa>(y1, a1[v], t11[v]);
+                    t02[v] = fma<Isa>(y2, a0[v], t02[v]);
                 }
             }
         }
@@ -254,7 +254,7 @@ CURVFLOW_INLINE unsigned locate4Kernel(const Eigen::Matrix3d& J, const Eigen::Ve
         const L4 in = abs(xi) < D4{kFar, kFar, kFar, kFar};
         inside &= in;
         // floor of the lanes in range only (the others are not placed)
-        const I4 i0 = floorToI4<Isa>(select(in, xi, D4{}));
+        const I4 i0 = floorToI4<Isa>(blend<Isa>(in, xi, D4{}));
         // t = x - double(i0), as locate() (x = -0 gives t = -0 there too)
         store(t[a], xi - toDoubleFor<Isa>(i0));
         const I4 first = i0 - (I4{} + lead);

@@ -47,11 +47,11 @@ CURVFLOW_INLINE void convertRow(double* dst, const float* a, const float* b, int
         store(dst, toDoubleFor<Isa>(loadF4(a + z0)));
     } else {
         const F8 ra = loadF8(a);
-        const F8 source = Cross ? select(lanes.fromA, ra, loadF8(b)) : ra;
+        const F8 source = Cross ? blend<Isa>(lanes.fromA, ra, loadF8(b)) : ra;
         F8 v = permute(source, lanes.perm);
         if constexpr (KR == 8 && S < 8) v = keep(lanes.inS, v);
-        store(dst, toDoubleFor<Isa>(lowHalf(v)));
-        if constexpr (KR == 8) store(dst + 4, toDoubleFor<Isa>(highHalf(v)));
+        store(dst, toDoubleFor<Isa>(low4(v)));
+        if constexpr (KR == 8) store(dst + 4, toDoubleFor<Isa>(high4(v)));
     }
 }
 

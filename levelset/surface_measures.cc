@@ -278,7 +278,7 @@ CURVFLOW_INLINE void measureLeafKernel(Accessor& acc, const openvdb::FloatTree::
         const I8 packed = (simd::le<Isa>(p, maxFloat) & bit) |
                           (simd::lt<Isa>(p, dxBound) & (bit << 8)) |
                           (simd::lt<Isa>(p, epsBound) & (bit << 16));
-        simd::I4 half = simd::low4i(packed) | simd::high4i(packed);
+        simd::I4 half = simd::low4(packed) | simd::high4(packed);
         half = half | __builtin_shufflevector(half, half, 2, 3, 0, 1);
         half = half | __builtin_shufflevector(half, half, 1, 0, 3, 2);
         const unsigned word = unsigned(half[0]);
