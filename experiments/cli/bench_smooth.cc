@@ -3,7 +3,7 @@
 /// @brief `curvflow bench smooth`: ms per iteration, band-voxel updates per second and error
 /// against the true shape, for our evolvers and, in the same run, OpenVDB 10's
 /// LevelSetFilter::meanCurvature and ITK 5.2's fourth-order level-set filters (the anchors
-/// of DESIGN.md; the race's method is in docs/benchmarks.md).
+/// of DESIGN.md; the race is described in docs/levelset.md, its results in docs/benchmarks.md).
 ///
 /// ITK is raced through `curvflow-itk-smooth` (bench_smooth_itk.cc), looked for next to this
 /// program or given by `--itk PATH`. Without the executable the output and the manifest say

@@ -153,7 +153,7 @@ TEST(LevelsetStudy, SphereMcfConvergesAtLeastLinearlyInDx) {
     std::printf("[mcf] observed order %.2f (zero crossing), %.2f (volume)\n", order, orderVolume);
     // The scheme promises O(dx^2) in space and O(dt) = O(dx^2) in time, but per-step effects
     // (renormalisation) put a floor near 1e-4 world under the error at finer grids
-    // (docs/experiments.md, the level-set and stability study), so the bound asserts at least
+    // (docs/studies.md, the level-set and stability parts), so the bound asserts at least
     // linear convergence.
     EXPECT_GE(order, 0.8);
     EXPECT_GE(orderVolume, 0.8);
