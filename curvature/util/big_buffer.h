@@ -88,9 +88,9 @@ bool poolEnabled();
 
 /// @brief std::allocator on allocatePooled(): the level-set evolvers' flat arrays (a few
 /// hundred KiB to tens of MiB each, allocated when a band is built and reused while it lasts)
-/// are faulted in on huge pages, and the arrays below 2 MiB share them. With a huge page per
-/// array, the ~35 arrays of a 64-voxel noisy sphere touched 68 MB for ~15 MB of data, and
-/// on this VM the first step paid 17-96 ms of page faults for it.
+/// are faulted in on huge pages, and the arrays below 2 MiB share them (a huge page per array
+/// would touch several times the memory the data needs, and page faults dominate a band's
+/// first step).
 template <class T>
 struct HugePageAllocator {
     using value_type = T;
